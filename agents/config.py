@@ -1,0 +1,140 @@
+"""Hyperparameters of the report's DDPG (Tab. symbollist) as one frozen, validated record."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class DDPGConfig:
+    """Every number of the report's DDPG part of Tab. symbollist, plus the twin's sizes.
+
+    The table's "Actor Layers 3" and "Critic Layers 5" count dense layers including the output
+    layer, so the actor has 2 hidden layers of 128 and the critic 4 hidden layers of 200.
+    The critic sees the observation and the action concatenated at its input.
+
+    The three options after the table's values are departures from the report (None/False is
+    the report's recipe): the bounded actor output is on by default because the linear output
+    diverged in simulation (recipe-findings §2); the other two are for experiments.
+    """
+
+    obs_dim: int = 8  # dim(o), eq. obs_design
+    action_dim: int = 1  # dim(a), a = v*/v_max
+    actor_hidden: tuple[int, ...] = (128, 128)  # Actor Layers 3, Neurons per Hidden Layer 128
+    critic_hidden: tuple[int, ...] = (200, 200, 200, 200)  # Critic Layers 5, Neurons 200
+    leaky_alpha: float = 0.3  # α
+    gamma: float = 0.95  # γ
+    kappa: float = 0.15  # κ
+    critic_lr_init: float = 1e-3  # β_q^init
+    critic_lr_final: float = 1e-4  # β_q^fin
+    actor_lr_init: float = 2.5e-3  # β_p^init
+    actor_lr_final: float = 2.5e-4  # β_p^fin
+    batch_size: int = 64  # |B|
+    memory_size: int = 60_000  # |M|
+    ou_mu: float = 2.0  # μ
+    ou_sigma_init: float = 0.2  # σ^init
+    ou_sigma_final: float = 0.0  # σ^fin
+    total_steps: int = 90_000  # T_t / T_s: 30 min at 50 Hz
+    dt_s: float = 0.02  # T_s = 1 / f_s
+    actor_output_bound: float | None = 1.5  # a = bound·tanh(P y + b); None: linear (report)
+    critic_grad_clip_norm: float | None = None  # max ‖∇_{w_q} J_q‖₂; None: no clipping (report)
+    huber_critic_loss: bool = False  # J_q with Huber (δ = 1) instead of squares (report)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("actor_hidden", "critic_hidden"):  # JSON gives lists
+            if isinstance(getattr(self, name), list):
+                object.__setattr__(self, name, tuple(getattr(self, name)))
+        for name in ("obs_dim", "batch_size", "memory_size", "total_steps"):
+            _require(
+                self,
+                _is_int(getattr(self, name)) and getattr(self, name) > 0,
+                name,
+                "a positive int",
+            )
+        _require(
+            self, self.action_dim == 1, "action_dim", "1 (the OU noise and the rig are scalar)"
+        )
+        for name in ("actor_hidden", "critic_hidden"):
+            sizes = getattr(self, name)
+            _require(
+                self,
+                isinstance(sizes, tuple)
+                and len(sizes) > 0
+                and all(_is_int(n) and n > 0 for n in sizes),
+                name,
+                "a non-empty tuple of positive ints",
+            )
+        _require(
+            self,
+            _is_real(self.leaky_alpha) and 0 <= self.leaky_alpha < 1,
+            "leaky_alpha",
+            "in [0, 1)",
+        )
+        _require(self, _is_real(self.gamma) and 0 <= self.gamma < 1, "gamma", "in [0, 1)")
+        _require(self, _is_real(self.kappa) and 0 < self.kappa < 1, "kappa", "in (0, 1)")
+        for name in (
+            "critic_lr_init",
+            "critic_lr_final",
+            "actor_lr_init",
+            "actor_lr_final",
+            "dt_s",
+        ):
+            _require(self, _is_real(getattr(self, name)) and getattr(self, name) > 0, name, "> 0")
+        for name in ("ou_sigma_init", "ou_sigma_final"):
+            _require(self, _is_real(getattr(self, name)) and getattr(self, name) >= 0, name, ">= 0")
+        _require(
+            self,
+            _is_real(self.ou_mu) and 0 < self.ou_mu * self.dt_s < 2,
+            "ou_mu",
+            f"such that 0 < ou_mu·dt_s < 2 (a stable OU recursion), with dt_s = {self.dt_s}",
+        )
+        _require(
+            self,
+            self.batch_size <= self.memory_size,
+            "batch_size",
+            f"<= memory_size = {self.memory_size}",
+        )
+        for name in ("actor_output_bound", "critic_grad_clip_norm"):
+            value = getattr(self, name)
+            _require(self, value is None or (_is_real(value) and value > 0), name, "None or > 0")
+        _require(self, isinstance(self.huber_critic_loss, bool), "huber_critic_loss", "a bool")
+        _require(self, _is_int(self.seed) and self.seed >= 0, "seed", "an int >= 0")
+
+    @property
+    def actor_sizes(self) -> tuple[int, ...]:
+        """Widths of the actor's layer inputs and output: o -> hidden... -> a."""
+        return (self.obs_dim, *self.actor_hidden, self.action_dim)
+
+    @property
+    def critic_sizes(self) -> tuple[int, ...]:
+        """Widths of the critic's layer inputs and output: (o, a) -> hidden... -> q."""
+        return (self.obs_dim + self.action_dim, *self.critic_hidden, 1)
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> DDPGConfig:
+        values = json.loads(text)
+        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"DDPGConfig: unknown fields {sorted(unknown)} in {text!r}")
+        return cls(**values)
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_real(value: object) -> bool:
+    return _is_int(value) or (isinstance(value, float) and math.isfinite(value))
+
+
+def _require(config: DDPGConfig, ok: bool, name: str, expectation: str) -> None:
+    if not ok:
+        found = getattr(config, name)
+        raise ValueError(f"DDPGConfig.{name} must be {expectation}, got {found!r}")

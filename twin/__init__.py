@@ -1,0 +1,52 @@
+"""CO3620 Twin: a MuJoCo digital twin of the Lucas-Nülle CO3620 inverted-pendulum rig."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "disable")  # viewer-free: no display is needed or looked for
+
+from pathlib import Path  # noqa: E402
+
+from dm_control.mujoco import wrapper  # noqa: E402
+from dm_control.rl import control  # noqa: E402
+
+from twin import models  # noqa: E402
+from twin.config import ControlConfig  # noqa: E402
+from twin.physics import RigPhysics  # noqa: E402
+from twin.task import SwingUp  # noqa: E402
+
+__all__ = ["ControlConfig", "SwingUp", "RigPhysics", "make_env", "make_physics"]
+
+
+def make_physics(model: str | Path = "long_rod", **model_params: float) -> RigPhysics:
+    """The rig's physics for a named model or MJCF path, with parameters changed if given."""
+    return RigPhysics.from_model(wrapper.MjModel(models.variant(model, **model_params)))
+
+
+def make_env(
+    model: str | Path = "long_rod",
+    *,
+    seed: int | None = None,
+    config: ControlConfig = ControlConfig(),
+    time_limit_s: float = 20.0,
+    x_ref_m: float = 0.0,
+    randomize_initial_state: bool = False,
+    model_params: dict[str, float] | None = None,
+) -> control.Environment:
+    """The swing-up environment at the control step T_s = 1/f_s (20 ms).
+
+    ``time_limit_s=float("inf")`` gives the continuing mode of training on the rig: the episode
+    ends only at the hard shutdown |x| > x_max.
+    """
+    physics = make_physics(model, **(model_params or {}))
+    task = SwingUp(
+        config, x_ref_m=x_ref_m, randomize_initial_state=randomize_initial_state, random=seed
+    )
+    return control.Environment(
+        physics,
+        task,
+        time_limit=time_limit_s,
+        control_timestep=config.dt_s,
+        legacy_step=False,
+    )

@@ -1,0 +1,52 @@
+"""The control framework's parameters, with the defaults of the report's Tab. symbollist.
+
+The plant's parameters (m_rod, m_cart, l) live in the MJCF models; everything the DSP-side
+control framework uses lives here, each field with the table's symbol.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """What the real-time side of the rig knows: limits, thresholds, estimator tuning."""
+
+    f_s_hz: float = 50.0  # f_s, sampling frequency
+    x_max_m: float = 0.2  # x_max, maximum linear position (hard shutdown beyond it)
+    x_safe_m: float = 0.17  # x_safe, safeguarded linear position
+    v_max_m_s: float = 0.5  # v_max, maximum linear velocity
+    theta_thresh_rad: float = math.pi / 4  # θ_thresh, angle-minimisation threshold
+    omega_safe_plus_rad_s: float = 6 * math.pi  # ω_safe+, safeguarded upper limit for ω
+    omega_safe_minus_rad_s: float = math.pi / 10  # ω_safe−, safeguarded lower limit for ω
+    pll_f0_hz: float = 7.0  # f_0, PLL bandwidth
+    pll_d: float = 1.0  # d, PLL damping factor
+    gamma: float = 0.95  # γ, discount factor (scales the reward ranges)
+    # Not in the table: the position safeguard releases once |x| <= this ("until x ≈ 0"),
+    # one control step of travel at v_max.
+    x_release_m: float = 0.01
+    # Not in the table: encoder resolutions (0 = ideal). 0.1 mm on the rail; 4096 counts/rev.
+    x_resolution_m: float = 1e-4
+    theta_resolution_rad: float = 2 * math.pi / 4096
+
+    def __post_init__(self) -> None:
+        for field in fields(self):
+            value = getattr(self, field.name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"ControlConfig.{field.name} must be finite and >= 0, got {value!r}")
+        for name in ("f_s_hz", "x_max_m", "v_max_m_s", "omega_safe_plus_rad_s", "pll_f0_hz"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"ControlConfig.{name} must be > 0")
+        if not self.x_safe_m < self.x_max_m:
+            raise ValueError("ControlConfig.x_safe_m must be below x_max_m")
+        if not self.omega_safe_minus_rad_s < self.omega_safe_plus_rad_s:
+            raise ValueError("ControlConfig.omega_safe_minus_rad_s must be below omega_safe_plus_rad_s")
+        if not self.gamma < 1:
+            raise ValueError("ControlConfig.gamma must lie in [0, 1)")
+
+    @property
+    def dt_s(self) -> float:
+        """T_s = 1/f_s, the control period."""
+        return 1.0 / self.f_s_hz

@@ -1,0 +1,121 @@
+"""Find, load and vary the rig's MJCF models.
+
+A model is named by the stem of a file in ``models/`` (``long_rod``, ``short_rod``, or one written
+by system identification) or given as a path. ``variant`` changes physical parameters through
+``mujoco.MjSpec``: the hook for domain randomisation and system identification.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+#: Files in ``models/`` that are parts of a model, not models.
+_INCLUDED_FILES = {"co3620_rig"}
+#: Names every rig model must define; the task and the estimators rely on them.
+REQUIRED_NAMES = {"joint": ("cart_slide", "pole_hinge"), "actuator": ("cart_servo",)}
+
+
+def known_models() -> list[str]:
+    """The model names that ``load`` finds in ``models/``."""
+    return sorted(p.stem for p in MODELS_DIR.glob("*.xml") if p.stem not in _INCLUDED_FILES)
+
+
+def find(model: str | Path) -> Path:
+    """The MJCF file of a model given by name or path; a clear error lists the known names."""
+    path = Path(model)
+    if path.suffix == ".xml" or path.parent != Path("."):
+        if not path.is_file():
+            raise FileNotFoundError(f"model file {str(model)!r} does not exist")
+        return path.resolve()
+    candidate = MODELS_DIR / f"{model}.xml"
+    if str(model) in _INCLUDED_FILES or not candidate.is_file():
+        raise ValueError(
+            f"unknown model {str(model)!r}; known models: {', '.join(known_models())} "
+            "(or give the path of an MJCF file)"
+        )
+    return candidate
+
+
+def spec(model: str | Path, **params: float) -> mujoco.MjSpec:
+    """The editable ``MjSpec`` of a model, with the physical parameters ``params`` changed.
+
+    Parameters (all optional, SI units): ``rod_length_m`` (effective length l),
+    ``bob_mass_kg`` (m_rod), ``cart_mass_kg`` (m_cart), ``hinge_damping_nms`` (viscous bearing
+    friction, N·m·s/rad), ``hinge_friction_nm`` (Coulomb bearing friction, N·m),
+    ``servo_kp`` (speed-loop integral gain, N/m), ``servo_kv`` (speed-loop damping, N·s/m),
+    ``servo_force_limit_n`` (drive force limit, N).
+    """
+    path = find(model)
+    try:
+        model_spec = mujoco.MjSpec.from_file(str(path))
+    except ValueError as error:
+        raise ValueError(f"malformed MJCF in {path}: {error}") from None
+    _check_names(model_spec, path)
+    unknown = set(params) - set(_SETTERS)
+    if unknown:
+        raise ValueError(
+            f"unknown model parameter(s) {sorted(unknown)}; allowed: {', '.join(_SETTERS)}"
+        )
+    for name, value in params.items():
+        if not value >= 0.0:
+            raise ValueError(f"model parameter {name} must be a number >= 0, got {value!r}")
+        _SETTERS[name](model_spec, float(value))
+    return model_spec
+
+
+def variant(model: str | Path, **params: float) -> mujoco.MjModel:
+    """The compiled model with the physical parameters ``params`` changed (see ``spec``)."""
+    return _compile(spec(model, **params))
+
+
+def load(model: str | Path) -> mujoco.MjModel:
+    """The compiled model, by name or path."""
+    return variant(model)
+
+
+def _compile(model_spec: mujoco.MjSpec) -> mujoco.MjModel:
+    try:
+        return model_spec.compile()
+    except ValueError as error:
+        raise ValueError(f"model {model_spec.modelname!r} does not compile: {error}") from None
+
+
+def _check_names(model_spec: mujoco.MjSpec, path: Path) -> None:
+    for kind, names in REQUIRED_NAMES.items():
+        for name in names:
+            if getattr(model_spec, kind)(name) is None:
+                raise ValueError(f"{path} defines no {kind} named {name!r}; a rig model needs it")
+
+
+def _set_rod_length(model_spec: mujoco.MjSpec, length_m: float) -> None:
+    model_spec.geom("rod").fromto = [0.0, 0.0, 0.0, 0.0, 0.0, length_m]
+    model_spec.geom("bob").pos = [0.0, 0.0, length_m]
+
+
+def _set_servo_kp(model_spec: mujoco.MjSpec, kp: float) -> None:
+    servo = model_spec.actuator("cart_servo")
+    servo.gainprm[0] = kp
+    servo.biasprm[1] = -kp
+
+
+def _set_servo_kv(model_spec: mujoco.MjSpec, kv: float) -> None:
+    model_spec.actuator("cart_servo").biasprm[2] = -kv
+
+
+def _set_hinge_damping(model_spec: mujoco.MjSpec, damping: float) -> None:
+    model_spec.joint("pole_hinge").damping[0] = damping
+
+
+_SETTERS = {
+    "rod_length_m": _set_rod_length,
+    "bob_mass_kg": lambda s, v: setattr(s.geom("bob"), "mass", v),
+    "cart_mass_kg": lambda s, v: setattr(s.geom("cart"), "mass", v),
+    "hinge_damping_nms": _set_hinge_damping,
+    "hinge_friction_nm": lambda s, v: setattr(s.joint("pole_hinge"), "frictionloss", v),
+    "servo_kp": _set_servo_kp,
+    "servo_kv": _set_servo_kv,
+    "servo_force_limit_n": lambda s, v: setattr(s.actuator("cart_servo"), "forcerange", [-v, v]),
+}

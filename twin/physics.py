@@ -1,0 +1,54 @@
+"""The rig's MuJoCo physics with named accessors for the few quantities the task needs."""
+
+from __future__ import annotations
+
+import math
+
+from dm_control import mujoco
+
+
+class RigPhysics(mujoco.Physics):
+    """Cart on ``cart_slide``, pole on ``pole_hinge`` (θ = 0 upright), speed servo ``cart_servo``.
+
+    Accessors read by address (resolved once) rather than through ``self.named``: they run on
+    every control step, and the named indexers cost microseconds each.
+    """
+
+    def _reload_from_data(self, data):
+        super()._reload_from_data(data)
+        model = self.model
+        self._x_adr = model.jnt_qposadr[model.name2id("cart_slide", "joint")]
+        self._theta_adr = model.jnt_qposadr[model.name2id("pole_hinge", "joint")]
+        self._v_adr = model.jnt_dofadr[model.name2id("cart_slide", "joint")]
+        self._omega_adr = model.jnt_dofadr[model.name2id("pole_hinge", "joint")]
+        servo = model.name2id("cart_servo", "actuator")
+        self._servo = servo
+        self._servo_act_adr = model.actuator_actadr[servo]
+
+    def cart_position_m(self) -> float:
+        return float(self.data.qpos[self._x_adr])
+
+    def cart_velocity_m_s(self) -> float:
+        return float(self.data.qvel[self._v_adr])
+
+    def pole_angle_rad(self) -> float:
+        """θ wrapped to [-π, π]; 0 is upright."""
+        return math.remainder(float(self.data.qpos[self._theta_adr]), 2 * math.pi)
+
+    def pole_angular_velocity_rad_s(self) -> float:
+        return float(self.data.qvel[self._omega_adr])
+
+    def set_state(self, x_m: float, theta_rad: float, v_m_s: float = 0.0, omega_rad_s: float = 0.0):
+        """Place cart and pole; the servo's position reference starts at the cart."""
+        self.data.qpos[self._x_adr] = x_m
+        self.data.qpos[self._theta_adr] = theta_rad
+        self.data.qvel[self._v_adr] = v_m_s
+        self.data.qvel[self._omega_adr] = omega_rad_s
+        self.data.act[self._servo_act_adr] = x_m
+
+    def set_speed_command(self, v_star_m_s: float) -> None:
+        """The servo's speed reference v* [m/s]; the servo clips it at its ctrlrange (±v_max)."""
+        self.data.ctrl[self._servo] = v_star_m_s
+
+    def servo_speed_limit_m_s(self) -> float:
+        return float(self.model.actuator_ctrlrange[self._servo, 1])

@@ -1,0 +1,148 @@
+"""The swing-up task: sensors, PLL estimators, safeguards and reward around the rig's physics.
+
+One control step k (T_s = 20 ms): the agent's action a_k is the normalised speed command,
+v*_k = a_k v_max (any real value is accepted); the safeguards turn it into the applied command
+(clipped to ±v_max at the servo); the physics runs T_s; the encoders measure x_{k+1}, θ_{k+1}
+and the PLLs update v̂, ω̂. The reward r_{k+1} is the report's, evaluated as printed on the
+agent's command v*_k and the measurements of step k (those the action was chosen on).
+
+Choices the report leaves open:
+- v*_{k-1} in the observation is the *applied* command of the previous step (after safeguards
+  and clipping): it is the command the speed loop is actually following, i.e. part of the
+  plant's state, and it stays within [-1, 1] once normalised.
+- The action an agent stores is its own a_k, also when a safeguard overrides it: the
+  safeguards belong to the environment (the report notes the agent learns to use them).
+- Reaching |x| > x_max is the rig's hard shutdown: the episode ends as a truncation
+  (discount 1), not a terminal state. A terminal value of 0 would exceed the value of hanging
+  (region B, about -0.5 to -1), which would reward crashing into the limit.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+
+import numpy as np
+from dm_control.suite import base
+from dm_env import specs
+
+from twin.config import ControlConfig
+from twin.estimators import PLL, PhaseDetectorPLL
+from twin.physics import RigPhysics
+from twin.reward import Region, reward
+from twin.safeguard import Safeguard, Safeguards
+from twin.sensors import Encoders
+
+
+class SwingUp(base.Task):
+    """Swing the pole up from hanging rest and hold it upright at x_ref."""
+
+    def __init__(
+        self,
+        config: ControlConfig = ControlConfig(),
+        *,
+        x_ref_m: float = 0.0,
+        randomize_initial_state: bool = False,
+        random=None,
+    ):
+        if not abs(x_ref_m) <= config.x_safe_m:
+            raise ValueError(f"x_ref_m must lie within ±x_safe = ±{config.x_safe_m} m, got {x_ref_m}")
+        super().__init__(random=random)
+        self.config = config
+        self.x_ref_m = float(x_ref_m)
+        self.randomize_initial_state = randomize_initial_state
+        self.encoders = Encoders(config.x_resolution_m, config.theta_resolution_rad)
+        self.v_pll = PLL(config.pll_f0_hz, config.pll_d, config.dt_s)
+        self.omega_pll = PhaseDetectorPLL(config.pll_f0_hz, config.pll_d, config.dt_s)
+        self.safeguards = Safeguards(config)
+
+    def action_spec(self, physics: RigPhysics) -> specs.Array:
+        """One unbounded normalised speed command a (v* = a v_max); |a| > 1 is region C."""
+        return specs.Array(shape=(1,), dtype=np.float64, name="a")
+
+    def initialize_episode(self, physics: RigPhysics) -> None:
+        """Hanging at rest at x = 0 (θ = π), or near it when randomised."""
+        x_m, theta_rad = 0.0, math.pi
+        if self.randomize_initial_state:
+            x_m = self.random.uniform(-0.05, 0.05)
+            theta_rad += self.random.uniform(-0.1, 0.1)
+        physics.set_state(x_m, theta_rad)
+        physics.set_speed_command(0.0)
+        self.safeguards.reset()
+        self.x_measured_m, self.theta_measured_rad = self.encoders.measure(x_m, theta_rad)
+        self.v_pll.reset(self.x_measured_m)
+        self.omega_pll.reset(self.theta_measured_rad)
+        self.a = 0.0
+        self.v_star_applied_m_s = 0.0
+        self.active_safeguard = Safeguard.NONE
+        self.last_reward, self.region = 0.0, Region.B
+        super().initialize_episode(physics)
+
+    def before_step(self, action, physics: RigPhysics) -> None:
+        a = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+        if not math.isfinite(a):
+            raise ValueError(f"action must be a finite normalised speed command, got {a}")
+        c = self.config
+        v_star_m_s = a * c.v_max_m_s
+        self.last_reward, self.region = reward(
+            v_star_m_s,
+            self.theta_measured_rad,
+            self.omega_pll.speed,
+            self.x_measured_m,
+            self.x_ref_m,
+            c,
+        )
+        self.v_star_applied_m_s, self.active_safeguard = self.safeguards.apply(
+            v_star_m_s, self.x_measured_m, self.omega_pll.speed
+        )
+        self.a = a
+        physics.set_speed_command(self.v_star_applied_m_s)
+
+    def after_step(self, physics: RigPhysics) -> None:
+        self.x_measured_m, self.theta_measured_rad = self.encoders.measure(
+            physics.cart_position_m(), physics.pole_angle_rad()
+        )
+        self.v_pll.update(self.x_measured_m)
+        self.omega_pll.update(self.theta_measured_rad)
+
+    def features(self) -> np.ndarray:
+        """The report's observation o_k (eq. obs_design), ω_max = ω_safe+."""
+        c = self.config
+        return np.array(
+            [
+                self.x_measured_m / c.x_max_m,
+                self.v_pll.speed / c.v_max_m_s,
+                math.cos(self.theta_measured_rad),
+                math.sin(self.theta_measured_rad),
+                self.omega_pll.speed / c.omega_safe_plus_rad_s,
+                self.v_star_applied_m_s / c.v_max_m_s,
+                self.x_ref_m / c.x_max_m,
+                (self.x_ref_m - self.x_measured_m) / (2 * c.x_max_m),
+            ]
+        )
+
+    def get_observation(self, physics: RigPhysics) -> collections.OrderedDict:
+        """``features`` is what an agent sees; the rest is for logging and evaluation."""
+        return collections.OrderedDict(
+            features=self.features(),
+            true_state=np.array(
+                [
+                    physics.cart_position_m(),
+                    physics.cart_velocity_m_s(),
+                    physics.pole_angle_rad(),
+                    physics.pole_angular_velocity_rad_s(),
+                ]
+            ),
+            measured=np.array([self.x_measured_m, self.theta_measured_rad]),
+            estimates=np.array([self.v_pll.speed, self.omega_pll.speed]),
+            command=np.array([self.a, self.v_star_applied_m_s]),
+            safeguard=np.array(int(self.active_safeguard)),
+            region=np.array(int(self.region)),
+        )
+
+    def get_reward(self, physics: RigPhysics) -> float:
+        return self.last_reward
+
+    def get_termination(self, physics: RigPhysics) -> float | None:
+        """Discount 1 (truncation) at the hard shutdown |x| > x_max, else None (continue)."""
+        return 1.0 if abs(physics.cart_position_m()) > self.config.x_max_m else None
