@@ -4,9 +4,8 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
 from dm_control.mujoco import wrapper
+from scipy.integrate import solve_ivp
 
 from twin import models
 from twin.physics import RigPhysics
@@ -24,8 +23,9 @@ STIFF = dict(
 DURATION_S = 4.0
 THETA0_RAD = math.pi - 0.3
 # Tolerances on θ(t) over 4 s of driven swinging (measured: model1 0.0056 / 0.0030 rad, model2
-# 0.062 / 0.062 rad for the long / short rod, MuJoCo 4.0.1, 1 ms implicitfast). The test's twin has a point-like weight and a massless rod, as eq. (model1) assumes;
-# eq. (model2) also idealises the ~5 ms speed loop away.
+# 0.062 / 0.062 rad for the long / short rod, MuJoCo 4.0.1, 1 ms implicitfast). The test's twin
+# has a point-like weight and a massless rod, as eq. (model1) assumes; eq. (model2) also
+# idealises the ~5 ms speed loop away.
 MODEL1_TOL_RAD = 0.01
 MODEL2_TOL_RAD = 0.1
 
@@ -87,8 +87,13 @@ def model2_rhs(length_m):
 def test_twin_matches_eq_model1(length_m):
     t_s, theta_twin = twin_trajectory(length_m)
     solution = solve_ivp(
-        model1_rhs(length_m), (0, DURATION_S), [0, 0, THETA0_RAD, 0, 0],
-        t_eval=t_s, rtol=1e-9, atol=1e-10, max_step=1e-3,
+        model1_rhs(length_m),
+        (0, DURATION_S),
+        [0, 0, THETA0_RAD, 0, 0],
+        t_eval=t_s,
+        rtol=1e-9,
+        atol=1e-10,
+        max_step=1e-3,
     )
     error = np.abs(solution.y[2] - theta_twin)
     assert np.ptp(theta_twin) > 1.0, "the profile must actually swing the pendulum"
@@ -99,8 +104,13 @@ def test_twin_matches_eq_model1(length_m):
 def test_twin_matches_eq_model2_for_a_stiff_speed_loop(length_m):
     t_s, theta_twin = twin_trajectory(length_m)
     solution = solve_ivp(
-        model2_rhs(length_m), (0, DURATION_S), [THETA0_RAD, 0],
-        t_eval=t_s, rtol=1e-9, atol=1e-10, max_step=1e-3,
+        model2_rhs(length_m),
+        (0, DURATION_S),
+        [THETA0_RAD, 0],
+        t_eval=t_s,
+        rtol=1e-9,
+        atol=1e-10,
+        max_step=1e-3,
     )
     error = np.abs(solution.y[0] - theta_twin)
     assert error.max() < MODEL2_TOL_RAD, f"max |θ_twin - θ_model2| = {error.max():.4f} rad"

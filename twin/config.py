@@ -35,14 +35,18 @@ class ControlConfig:
         for field in fields(self):
             value = getattr(self, field.name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"ControlConfig.{field.name} must be finite and >= 0, got {value!r}")
+                raise ValueError(
+                    f"ControlConfig.{field.name} must be finite and >= 0, got {value!r}"
+                )
         for name in ("f_s_hz", "x_max_m", "v_max_m_s", "omega_safe_plus_rad_s", "pll_f0_hz"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"ControlConfig.{name} must be > 0")
         if not self.x_safe_m < self.x_max_m:
             raise ValueError("ControlConfig.x_safe_m must be below x_max_m")
         if not self.omega_safe_minus_rad_s < self.omega_safe_plus_rad_s:
-            raise ValueError("ControlConfig.omega_safe_minus_rad_s must be below omega_safe_plus_rad_s")
+            raise ValueError(
+                "ControlConfig.omega_safe_minus_rad_s must be below omega_safe_plus_rad_s"
+            )
         if not self.gamma < 1:
             raise ValueError("ControlConfig.gamma must lie in [0, 1)")
 

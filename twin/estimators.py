@@ -11,8 +11,10 @@ Discretisation (our choice, the report is silent): the loop runs at T_s as
     y_{k+1} = y_k + T_s u_k,       i_{k+1} = i_k + T_s K_I e_k,
 
 with the gains placed so that the discrete closed loop has the poles z = exp(s T_s) of the
-continuous design s^2 + 2 d ω0 s + ω0^2 (pole matching). Forward Euler with the continuous
-gains K_P = 2 d ω0, K_I = ω0^2 is unstable at ω0 T_s ≈ 0.88 (a pole at -1.18).
+continuous design s^2 + 2 d ω0 s + ω0^2 (pole matching): both at exp(-ω0 T_s) ≈ 0.415 for the
+table's f0 = 7 Hz, d = 1. Taking the continuous gains K_P = 2 d ω0, K_I = ω0^2 instead is
+fragile at ω0 T_s ≈ 0.88: in the common Euler form whose u_k uses the already-updated integral
+it puts a pole at -1.18 (recipe-findings §4).
 """
 
 from __future__ import annotations

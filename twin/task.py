@@ -46,7 +46,9 @@ class SwingUp(base.Task):
         random=None,
     ):
         if not abs(x_ref_m) <= config.x_safe_m:
-            raise ValueError(f"x_ref_m must lie within ±x_safe = ±{config.x_safe_m} m, got {x_ref_m}")
+            raise ValueError(
+                f"x_ref_m must lie within ±x_safe = ±{config.x_safe_m} m, got {x_ref_m}"
+            )
         super().__init__(random=random)
         self.config = config
         self.x_ref_m = float(x_ref_m)

@@ -1,0 +1,1 @@
+"""Viewer-free evaluation, metrics, comparisons with recorded runs, reports and benchmarks."""

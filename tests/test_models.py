@@ -1,0 +1,138 @@
+"""The rig models: names, errors, variants, and the servo and bearing figures of models/README."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from twin import models
+
+# Speed-loop figures documented in models/README.md (measured with twin.models defaults).
+SERVO_T63_RANGE_S = (0.020, 0.030)  # measured 0.025 s, both rods
+ACCELERATION_LIMIT_RANGE_M_S2 = (8.0, 20.0)  # 14 N on 0.865 kg + 0.3 kg: 12 m/s²
+# Free-swing decay from 90° with the servo holding v* = 0 (measured 1.97 % / 4.92 % per period).
+DECAY_PER_PERIOD_RANGE = {"long_rod": (0.015, 0.025), "short_rod": (0.04, 0.06)}
+
+
+def test_known_models_and_unknown_name():
+    assert {"long_rod", "short_rod"} <= set(models.known_models())
+    with pytest.raises(ValueError, match=r"unknown model 'medium_rod'.*long_rod, short_rod"):
+        models.load("medium_rod")
+    with pytest.raises(ValueError, match="unknown model"):
+        models.load("co3620_rig")  # the shared part is not a model
+
+
+def test_load_by_name_and_by_path():
+    by_name = models.load("short_rod")
+    by_path = models.load(models.MODELS_DIR / "short_rod.xml")
+    assert by_name.nq == by_path.nq == 2
+    assert by_name.opt.timestep == pytest.approx(0.001)
+
+
+def test_missing_file_and_malformed_mjcf(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nowhere.xml"):
+        models.load(tmp_path / "nowhere.xml")
+    broken = tmp_path / "broken.xml"
+    broken.write_text("<mujoco><worldbody><body></mujoco>")
+    with pytest.raises(ValueError, match=r"malformed MJCF in .*broken.xml"):
+        models.load(broken)
+    no_servo = tmp_path / "no_servo.xml"
+    no_servo.write_text(
+        "<mujoco><worldbody><body><joint name='cart_slide' type='slide'/><geom size='.1'/>"
+        "<body><joint name='pole_hinge'/><geom size='.1'/></body></body></worldbody></mujoco>"
+    )
+    with pytest.raises(ValueError, match="no actuator named 'cart_servo'"):
+        models.load(no_servo)
+
+
+def test_plant_parameters_of_the_table():
+    for name, length_m in (("long_rod", 0.29), ("short_rod", 0.135)):
+        model = models.load(name)
+        assert model.body("cart").mass[0] == pytest.approx(0.865)  # m_cart
+        assert model.geom("bob").pos[2] == pytest.approx(length_m)  # l
+        assert model.body("pole").mass[0] == pytest.approx(0.3, abs=0.002)  # m_rod, rod ~1 g
+
+
+def test_variant_changes_physical_parameters():
+    model = models.variant(
+        "long_rod",
+        rod_length_m=0.2,
+        bob_mass_kg=0.5,
+        cart_mass_kg=1.0,
+        hinge_damping_nms=0.01,
+        hinge_friction_nm=0.02,
+        servo_kp=5000,
+        servo_kv=100,
+        servo_force_limit_n=9,
+    )
+    assert model.geom("bob").pos[2] == pytest.approx(0.2)
+    assert model.body("pole").mass[0] == pytest.approx(0.501)  # weight + 1 g rod
+    assert model.body("cart").mass[0] == pytest.approx(1.0)
+    hinge = model.joint("pole_hinge").dofadr[0]
+    assert model.dof_damping[hinge] == pytest.approx(0.01)
+    assert model.dof_frictionloss[hinge] == pytest.approx(0.02)
+    servo = model.actuator("cart_servo")
+    assert servo.gainprm[0] == 5000 and servo.biasprm[1] == -5000 and servo.biasprm[2] == -100
+    assert list(servo.forcerange) == [-9, 9]
+    with pytest.raises(ValueError, match="unknown model parameter"):
+        models.variant("long_rod", rod_length=0.2)
+    with pytest.raises(ValueError, match="must be a number >= 0"):
+        models.variant("long_rod", bob_mass_kg=float("nan"))
+
+
+def _step_response(model):
+    data = mujoco.MjData(model)
+    data.qpos[1] = math.pi
+    data.ctrl[0] = 0.5
+    v, a = [], []
+    for _ in range(300):
+        mujoco.mj_step(model, data)
+        v.append(data.qvel[0])
+        a.append(data.qacc[0])
+    return np.array(v), np.array(a)
+
+
+@pytest.mark.parametrize("name", ["long_rod", "short_rod"])
+def test_speed_loop_time_constant_and_acceleration_limit(name):
+    model = models.load(name)
+    v, a = _step_response(model)
+    t63_s = (np.argmax(v >= 0.63 * 0.5) + 1) * model.opt.timestep
+    assert SERVO_T63_RANGE_S[0] <= t63_s <= SERVO_T63_RANGE_S[1]
+    assert v[-1] == pytest.approx(0.5, abs=1e-3)  # integral action: no steady-state error
+    assert v.max() < 0.5 * 1.05
+    assert ACCELERATION_LIMIT_RANGE_M_S2[0] <= np.abs(a).max() <= ACCELERATION_LIMIT_RANGE_M_S2[1]
+
+
+def free_swing_decay_per_period(model, periods=10):
+    """Mean relative loss of amplitude per period of a free swing from 90°, servo at v* = 0."""
+    data = mujoco.MjData(model)
+    data.qpos[1] = math.pi / 2
+    deviation = []
+    for _ in range(20000):
+        mujoco.mj_step(model, data)
+        deviation.append(abs(math.remainder(data.qpos[1] - math.pi, 2 * math.pi)))
+    d = np.array(deviation)
+    peaks = d[1:-1][(d[1:-1] >= d[:-2]) & (d[1:-1] > d[2:])][::2]
+    return 1 - np.mean(peaks[1 : periods + 1] / peaks[:periods])
+
+
+@pytest.mark.parametrize("name", ["long_rod", "short_rod"])
+def test_free_swing_decays_visibly_over_twenty_periods(name):
+    decay = free_swing_decay_per_period(models.load(name))
+    low, high = DECAY_PER_PERIOD_RANGE[name]
+    assert low <= decay <= high
+    frictionless = models.variant(name, hinge_damping_nms=0.0, hinge_friction_nm=0.0)
+    # The stiff PI servo alone barely damps (measured 0.27 % / 0.74 % per period; a P-type
+    # velocity actuator took 14 % / 23 %, recipe-findings §5).
+    assert free_swing_decay_per_period(frictionless) < 0.01
+
+
+def test_end_stops_hold_the_cart_just_beyond_x_max():
+    model = models.load("long_rod")
+    data = mujoco.MjData(model)
+    data.qpos[1] = math.pi
+    data.act[0] = 0.3  # a reference beyond the end stop
+    for _ in range(2000):
+        mujoco.mj_step(model, data)
+    assert 0.2 < data.qpos[0] < 0.225
