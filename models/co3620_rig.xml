@@ -60,6 +60,6 @@
          drive's force (acceleration) limit; actrange bounds the reference (anti-windup
          at the end stops). -->
     <intvelocity name="cart_servo" joint="cart_slide" kp="8000" kv="180"
-                 ctrlrange="-0.5 0.5" forcerange="-14 14" actrange="-0.23 0.23"/>
+                 ctrlrange="-0.5 0.5" forcerange="-25 25" actrange="-0.23 0.23"/>
   </actuator>
 </mujoco>

@@ -10,7 +10,12 @@ from twin import models
 
 # Speed-loop figures documented in models/README.md (measured with twin.models defaults).
 SERVO_T63_RANGE_S = (0.020, 0.030)  # measured 0.025 s, both rods
-ACCELERATION_LIMIT_RANGE_M_S2 = (8.0, 20.0)  # 14 N on 0.865 kg + 0.3 kg: 12 m/s²
+# Peak acceleration of a 0 -> 0.5 m/s step (measured 20.0 m/s², both rods); the 25 N force limit
+# allows 21.5 m/s² on cart and weight.
+ACCELERATION_RANGE_M_S2 = (15.0, 25.0)
+# The cart held at v* = 0 while the pole spins at ω_safe+ = 6π (measured 4.9 mm long rod; a
+# 14 N limit let the long rod's pull of m ω² l ≈ 31 N drag the cart 14 cm).
+HELD_EXCURSION_M = 0.01
 # Free-swing decay from 90° with the servo holding v* = 0 (measured 1.97 % / 4.92 % per period).
 DECAY_PER_PERIOD_RANGE = {"long_rod": (0.015, 0.025), "short_rod": (0.04, 0.06)}
 
@@ -101,7 +106,20 @@ def test_speed_loop_time_constant_and_acceleration_limit(name):
     assert SERVO_T63_RANGE_S[0] <= t63_s <= SERVO_T63_RANGE_S[1]
     assert v[-1] == pytest.approx(0.5, abs=1e-3)  # integral action: no steady-state error
     assert v.max() < 0.5 * 1.05
-    assert ACCELERATION_LIMIT_RANGE_M_S2[0] <= np.abs(a).max() <= ACCELERATION_LIMIT_RANGE_M_S2[1]
+    assert ACCELERATION_RANGE_M_S2[0] <= np.abs(a).max() <= ACCELERATION_RANGE_M_S2[1]
+
+
+@pytest.mark.parametrize("name", ["long_rod", "short_rod"])
+def test_servo_holds_the_cart_against_a_spinning_pole(name):
+    model = models.load(name)
+    data = mujoco.MjData(model)
+    data.qpos[1] = math.pi
+    data.qvel[1] = 6 * math.pi
+    excursion = 0.0
+    for _ in range(3000):
+        mujoco.mj_step(model, data)
+        excursion = max(excursion, abs(data.qpos[0]))
+    assert excursion < HELD_EXCURSION_M
 
 
 def free_swing_decay_per_period(model, periods=10):

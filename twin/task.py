@@ -145,6 +145,54 @@ class SwingUp(base.Task):
     def get_reward(self, physics: RigPhysics) -> float:
         return self.last_reward
 
+    def get_state(self) -> np.ndarray:
+        """Everything the task carries from step to step, for exact checkpoints."""
+        return np.array(
+            [
+                self.v_pll.y,
+                self.v_pll.integral,
+                self.v_pll.speed,
+                self.omega_pll.y,
+                self.omega_pll.integral,
+                self.omega_pll.speed,
+                self.safeguards.position.active,
+                self.safeguards.position.direction,
+                self.safeguards.angular_speed.active,
+                self.x_measured_m,
+                self.theta_measured_rad,
+                self.a,
+                self.v_star_applied_m_s,
+                self.active_safeguard,
+                self.last_reward,
+                self.region,
+            ]
+        )
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Restore what ``get_state`` returned."""
+        (
+            self.v_pll.y,
+            self.v_pll.integral,
+            self.v_pll.speed,
+            self.omega_pll.y,
+            self.omega_pll.integral,
+            self.omega_pll.speed,
+            position_active,
+            self.safeguards.position.direction,
+            speed_active,
+            self.x_measured_m,
+            self.theta_measured_rad,
+            self.a,
+            self.v_star_applied_m_s,
+            safeguard,
+            self.last_reward,
+            region,
+        ) = (float(value) for value in state)
+        self.safeguards.position.active = bool(position_active)
+        self.safeguards.angular_speed.active = bool(speed_active)
+        self.active_safeguard = Safeguard(int(safeguard))
+        self.region = Region(int(region))
+
     def get_termination(self, physics: RigPhysics) -> float | None:
         """Discount 1 (truncation) at the hard shutdown |x| > x_max, else None (continue)."""
         return 1.0 if abs(physics.cart_position_m()) > self.config.x_max_m else None

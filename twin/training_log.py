@@ -1,0 +1,162 @@
+"""What a training run records: per-step rows, per-minute metrics, and the files they go to.
+
+Per step: the series of ``STEP_SERIES`` on a simulated-time timeline. Per simulated minute: a
+line of ``metrics.jsonl``. Both, and the noise-free trials, go into the rerun recording
+``train.rrd``, which is rewritten whole (atomically) at every checkpoint from the run's arrays:
+one bulk ``send_columns`` call per series.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import rerun.blueprint as rrb
+
+from twin.recording import recording, send_series
+from twin.reward import Region
+from twin.safeguard import Safeguard
+from twin.trial import UPRIGHT_RAD, Trial
+
+#: Per-step series: entity path under /train -> column of the history.
+STEP_SERIES = (
+    "plant/x_m",
+    "plant/theta_rad",
+    "estimates/v_hat_m_s",
+    "estimates/omega_hat_rad_s",
+    "command/a",
+    "command/v_star_m_s",
+    "reward/r",
+    "reward/region",
+    "safeguard/position",
+    "safeguard/angular_speed",
+)
+_COLUMN = {name: i for i, name in enumerate(STEP_SERIES)}
+#: Per-minute figures logged as series under /minute.
+MINUTE_SERIES = (
+    "mean_reward",
+    "upright_share",
+    "critic_loss",
+    "actor_loss",
+    "critic_lr",
+    "actor_lr",
+    "sigma",
+    "steps_per_s",
+)
+#: Series of a trial logged under /eval/minute_NN.
+TRIAL_SERIES = ("x_m", "theta_rad", "v_star_m_s", "safeguard")
+
+
+def step_row(observation, a: float, reward: float) -> list[float]:
+    """The history row of one step (the state after it)."""
+    x_m, _, theta_rad, _ = observation["true_state"]
+    safeguard = int(observation["safeguard"])
+    return [
+        x_m,
+        theta_rad,
+        *observation["estimates"],
+        a,
+        observation["command"][1],
+        reward,
+        observation["region"],
+        safeguard == Safeguard.POSITION,
+        safeguard == Safeguard.ANGULAR_SPEED,
+    ]
+
+
+def activations(flags: np.ndarray) -> int:
+    """How often a safeguard switched on (rising edges of its 0/1 flag)."""
+    flags = np.concatenate([[0.0], flags])
+    return int(np.sum(np.diff(flags) > 0.5))
+
+
+def minute_metrics(*, minute: float, rows: np.ndarray, counters: dict, **figures) -> dict:
+    """One line of metrics.jsonl for the steps ``rows`` of one simulated minute."""
+    column = rows.T
+    region = column[_COLUMN["reward/region"]]
+    return {
+        "minute": round(minute, 4),
+        "steps": len(rows),
+        "mean_reward": float(np.mean(column[_COLUMN["reward/r"]])),
+        "upright_share": float(np.mean(np.abs(column[_COLUMN["plant/theta_rad"]]) < UPRIGHT_RAD)),
+        "region_share": {r.name: float(np.mean(region == r)) for r in Region},
+        "safeguard_activations": {
+            name: activations(column[_COLUMN[f"safeguard/{name}"]])
+            for name in ("position", "angular_speed")
+        },
+        "safeguard_share": {
+            name: float(np.mean(column[_COLUMN[f"safeguard/{name}"]]))
+            for name in ("position", "angular_speed")
+        },
+        **{name: float(value) for name, value in figures.items()},
+        **counters,
+    }
+
+
+def progress_text(line: dict) -> str:
+    activations = line["safeguard_activations"]
+    return (
+        f"min {line['minute']:.0f} r̄ {line['mean_reward']:+.4f} "
+        f"up {100 * line['upright_share']:.0f}% "
+        f"guard x/ω {activations['position']}/{activations['angular_speed']}"
+    )
+
+
+def trial_array(entry: dict) -> np.ndarray:
+    """A trial's series stacked, for a checkpoint."""
+    trial: Trial = entry["series"]
+    return np.stack([getattr(trial, name) for name in Trial.SERIES])
+
+
+def trial_from_array(array: np.ndarray, entry: dict) -> Trial:
+    return Trial(*array, hard_limit_hit=entry["hard_limit_hit"])
+
+
+def write_text_atomically(path: Path, text: str) -> None:
+    descriptor, partial = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(descriptor, "w") as f:
+        f.write(text)
+    os.chmod(partial, 0o644)
+    os.replace(partial, path)
+
+
+def write_outputs(out: Path, trainer) -> None:
+    """metrics.jsonl and train.rrd from everything the run has so far."""
+    lines = "".join(json.dumps(line) + "\n" for line in trainer.minutes)
+    write_text_atomically(out / "metrics.jsonl", lines)
+    with recording(out / "train.rrd", _blueprint()) as stream:
+        steps = trainer.step
+        t_s = (np.arange(steps) + 1) * trainer.control.dt_s
+        for name, column in _COLUMN.items():
+            send_series(stream, f"train/{name}", "sim_time", t_s, trainer.history[:steps, column])
+        minute_t_s = np.array([line["minute"] * 60 for line in trainer.minutes])
+        for name in MINUTE_SERIES:
+            values = [line[name] for line in trainer.minutes]
+            send_series(stream, f"minute/{name}", "sim_time", minute_t_s, values)
+        for entry in trainer.trials:
+            trial: Trial = entry["series"]
+            for name in TRIAL_SERIES:
+                entity = f"eval/at_{round(entry['minute'] * 60):04d}s/{name}"
+                send_series(stream, entity, "trial_time", trial.t_s, getattr(trial, name))
+
+
+def _blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Tabs(
+            rrb.Vertical(
+                *(
+                    rrb.TimeSeriesView(origin=f"/train/{group}", name=group)
+                    for group in ("plant", "estimates", "command", "reward", "safeguard")
+                ),
+                name="training steps",
+            ),
+            rrb.Grid(
+                *(rrb.TimeSeriesView(origin=f"/minute/{n}", name=n) for n in MINUTE_SERIES),
+                name="per minute",
+            ),
+            rrb.TimeSeriesView(origin="/eval", name="noise-free trials"),
+        )
+    )
