@@ -1,0 +1,58 @@
+"""Trials from hanging rest, the swing-up time, and exact environment snapshots."""
+
+import numpy as np
+import pytest
+
+import twin
+from twin.snapshot import get_env_state, set_env_state
+from twin.trial import HOLD_S, run_trial, swing_up_time_s
+
+T_S = np.arange(0, 20.0 + 1e-9, 0.02)
+
+
+def test_swing_up_time_is_the_start_of_the_stretch_that_holds():
+    theta = np.full_like(T_S, 2.0)
+    theta[(T_S >= 3) & (T_S < 3.5)] = 0.1  # passes the top, falls again
+    theta[T_S >= 5] = 0.05
+    assert swing_up_time_s(T_S, theta) == (5.0, True)
+
+
+def test_a_late_swing_up_counts_but_is_not_held():
+    theta = np.full_like(T_S, 2.0)
+    theta[T_S >= 12] = -0.1
+    assert swing_up_time_s(T_S, theta) == (12.0, False)
+
+
+def test_exactly_ten_seconds_is_held_and_no_swing_up_is_none():
+    theta = np.full_like(T_S, 2.0)
+    theta[(T_S >= 4) & (T_S <= 4 + HOLD_S + 1e-9)] = 0.0
+    assert swing_up_time_s(T_S, theta) == (4.0, True)
+    assert swing_up_time_s(T_S, np.full_like(T_S, 3.0)) == (None, False)
+
+
+def test_run_trial_records_every_step_from_hanging_rest():
+    env = twin.make_env("short_rod", time_limit_s=float("inf"))
+    trial = run_trial(env, lambda o: np.array([0.3 * np.sign(o[3] + 1e-9)]), seconds=2.0)
+    assert len(trial.t_s) == 101 and trial.t_s[-1] == pytest.approx(2.0)
+    assert trial.theta_rad[0] == pytest.approx(np.pi) and trial.x_m[0] == 0.0
+    assert np.isnan(trial.a[0]) and not np.isnan(trial.a[1:]).any()
+    assert not trial.hard_limit_hit
+
+
+def test_snapshot_restores_the_environment_bit_for_bit():
+    def drive(env, n):
+        return np.array(
+            [env.step(np.array([np.sin(0.3 * k)])).observation["features"] for k in range(n)]
+        )
+
+    env = twin.make_env("long_rod", seed=1, time_limit_s=float("inf"))
+    env.reset()
+    drive(env, 77)
+    snapshot = get_env_state(env)
+    expected = drive(env, 50)
+    other = twin.make_env("long_rod", seed=99, time_limit_s=float("inf"))
+    other.reset()
+    set_env_state(other, snapshot)
+    np.testing.assert_array_equal(drive(other, 50), expected)
+    with pytest.raises(ValueError, match="another model"):
+        set_env_state(other, {**snapshot, "physics": snapshot["physics"][:-1]})
