@@ -41,7 +41,7 @@ class DDPGConfig:
     dt_s: float = 0.02  # T_s = 1 / f_s
     actor_output_bound: float | None = 1.5  # a = bound·tanh(P y + b); None: linear (report)
     critic_grad_clip_norm: float | None = None  # max ‖∇_{w_q} J_q‖₂; None: no clipping (report)
-    huber_critic_loss: bool = False  # J_q with Huber (δ = 1) instead of squares (report)
+    huber_critic_loss: bool = False  # J_q with Huber (δ = 1); False: squared errors (report)
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -10,10 +10,11 @@ import numpy as np
 class ReplayMemory:
     """Experiences E = {o_k, a_k, r_{k+1}, o_{k+1}} plus a discount d_{k+1} in one float array.
 
-    Each row is [o_k | a_k | r_{k+1} | d_{k+1} | o_{k+1}] (the column attributes `obs`, `action`, ...), so a batch
-    is one gather into a caller-owned buffer. The task is continuing and d = 1 throughout;
-    d = 0 marks a transition whose successor must not be bootstrapped (e.g. across a reset
-    after the hard limit |x| > x_max), giving the target r + γ·d·q̃(o_{k+1}, ·).
+    Each row is [o_k | a_k | r_{k+1} | d_{k+1} | o_{k+1}] (see the column attributes `obs`,
+    `action`, ...), so a batch is one gather into a caller-owned buffer. The report's task is
+    continuing and d = 1 throughout; d = 0 marks a transition whose successor must not be
+    bootstrapped (e.g. across a reset after the hard limit |x| > x_max), giving the target
+    r + γ·d·q̃(o_{k+1}, ·).
 
     Batches are drawn uniformly with replacement from the filled rows by a seeded Generator.
     """
@@ -33,10 +34,14 @@ class ReplayMemory:
         self.reward = obs_dim + action_dim
         self.discount = self.reward + 1
         self.next_obs = slice(self.discount + 1, self.discount + 1 + obs_dim)
-        self.data = np.zeros((capacity, self.next_obs.stop), dtype=dtype)
+        self.data = np.zeros((capacity, self.row_width(obs_dim, action_dim)), dtype=dtype)
         self.index = 0  # row written by the next add()
         self.size = 0
         self._rng = np.random.default_rng(seed)
+
+    @staticmethod
+    def row_width(obs_dim: int, action_dim: int) -> int:
+        return 2 * obs_dim + action_dim + 2
 
     def __len__(self) -> int:
         return self.size

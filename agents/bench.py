@@ -1,0 +1,80 @@
+"""Update speed of `agents.DDPG` beside the plain autograd implementation, in the same run.
+
+    python -m agents.bench [--updates N] [--repeats R]
+
+Both agents start from the same weights and the same memory (random transitions); each
+figure is the best of R timings of N updates after a warm-up. Also times `act` (one
+observation, numpy) and one training step without an environment (`explore`,
+`memory.add`, `update`), the agent's share of a training step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from agents.config import DDPGConfig
+from agents.ddpg import DDPG
+from agents.reference import AutogradDDPG
+
+
+def _best_rate(run: Callable[[int], object], n: int, repeats: int) -> float:
+    """Calls per second of run(k), k = 0..n-1: the best of `repeats` timings."""
+    for k in range(min(n, 50)):
+        run(k)
+    best = 0.0
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for k in range(n):
+            run(k)
+        best = max(best, n / (time.perf_counter() - start))
+    return best
+
+
+def benchmark_updates(
+    n: int = 2000, repeats: int = 3, config: DDPGConfig | None = None
+) -> dict[str, float]:
+    """Print and return updates/s of AutogradDDPG and DDPG, act() in µs, agent steps/s."""
+    config = config if config is not None else DDPGConfig()
+    agent = DDPG(config)
+    rng = np.random.default_rng(0)
+    for _ in range(min(config.memory_size, 10_000)):
+        obs, next_obs = rng.uniform(-1, 1, (2, config.obs_dim))
+        agent.memory.add(obs, rng.uniform(-1, 1, config.action_dim), -rng.random(), next_obs)
+    reference = AutogradDDPG(agent)
+    obs = rng.uniform(-1, 1, config.obs_dim)
+
+    def agent_step(k: int) -> None:
+        action = agent.explore(obs, k)
+        agent.memory.add(obs, action, -0.05, obs)
+        agent.update(k)
+
+    results = {
+        "autograd_updates_per_s": _best_rate(reference.update, n, repeats),
+        "updates_per_s": _best_rate(agent.update, n, repeats),
+        "act_us": 1e6 / _best_rate(lambda _: agent.act(obs), 20 * n, repeats),
+        "agent_steps_per_s": _best_rate(agent_step, n, repeats),
+    }
+    speed_up = results["updates_per_s"] / results["autograd_updates_per_s"]
+    print(f"DDPG updates, batch {config.batch_size}, one thread, best of {repeats} x {n}:")
+    print(f"  plain autograd (agents.reference)  {results['autograd_updates_per_s']:8.0f} /s")
+    ours = results["updates_per_s"]
+    print(f"  agents.DDPG                        {ours:8.0f} /s  x{speed_up:.2f}")
+    print(f"  agents.DDPG.act, one observation   {results['act_us']:8.1f} µs")
+    print(f"  explore + memory.add + update      {results['agent_steps_per_s']:8.0f} /s")
+    return results
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--updates", type=int, default=2000, help="updates per timing")
+    parser.add_argument("--repeats", type=int, default=3, help="timings, the best counts")
+    args = parser.parse_args(argv)
+    benchmark_updates(args.updates, args.repeats)
+
+
+if __name__ == "__main__":
+    main()

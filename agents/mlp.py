@@ -1,0 +1,134 @@
+"""Dense networks with a hand-written backward pass: torch kernels, no autograd.
+
+The actor and critic are plain multilayer perceptrons, so their gradients are a few matrix
+products. Writing them out (i) skips autograd's graph bookkeeping, (ii) lets every result go
+into a buffer allocated once, through views fixed once, so that an update allocates and
+slices nothing (torch's per-call overhead is the cost that remains: about 200 µs of an
+update), and (iii) lets one backward pass serve two cost functions: in the report's Alg. the
+critic sees the fused batch [(o, a); (o, p̂(o))], where the first rows train w_q (J_q) and the
+other rows only carry ∂J_p/∂a back to the actor. tests/test_agents_math.py checks the
+gradients against torch.autograd in float64.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch.nn import functional
+
+from agents.dense import split_flat
+
+_leaky_relu_backward = torch.ops.aten.leaky_relu_backward.grad_input
+_tanh_backward = torch.ops.aten.tanh_backward.grad_input
+
+
+class MLP:
+    """y_{i+1} = LeakyReLU_α(P_i y_i + b_i) on hidden layers; output P y + b or bound·tanh(P y + b).
+
+    The parameters are views into the flat vector `params`, and their gradients views into
+    the flat vector `grad`. Updating `params` in place (Adam, the soft target update,
+    loading) keeps every view valid, numpy views of it included.
+    """
+
+    def __init__(
+        self,
+        sizes: Sequence[int],
+        leaky_alpha: float,
+        output_bound: float | None,
+        params: torch.Tensor,
+    ) -> None:
+        self.sizes = tuple(sizes)
+        self.leaky_alpha = leaky_alpha
+        self.output_bound = output_bound
+        self.params = params
+        self.grad = torch.zeros_like(params)
+        self.weights, self.biases = split_flat(params, sizes)
+        self.grad_weights, self.grad_biases = split_flat(self.grad, sizes)
+
+    def copy(self) -> MLP:
+        return MLP(self.sizes, self.leaky_alpha, self.output_bound, self.params.clone())
+
+    def batch_pass(
+        self,
+        x: torch.Tensor,
+        n_weight_rows: int | None = None,
+        grad_output: torch.Tensor | None = None,
+    ) -> BatchPass:
+        """Forward (and, given n_weight_rows, backward) pass on the rows of the tensor x."""
+        return BatchPass(self, x, n_weight_rows, grad_output)
+
+
+class BatchPass:
+    """One network's passes over a fixed input tensor, with buffers allocated once.
+
+    `forward()` reads whatever x holds at the time. `backward()` reads ∂J/∂y from
+    `grad_output` (per row, already scaled by 1/|B|): rows [:n_weight_rows] give ∂J/∂w,
+    written into the network's `grad`; the other rows add nothing to `grad` and only pass on
+    their ∂J/∂x, written into `grad_input`.
+    """
+
+    def __init__(
+        self,
+        net: MLP,
+        x: torch.Tensor,
+        n_weight_rows: int | None,
+        grad_output: torch.Tensor | None,
+    ) -> None:
+        self.net = net
+        rows, n_out = len(x), net.sizes[-1]
+        new = x.new_empty
+        # Layer outputs after the activation; with a bounded output the last one is tanh(P y + b).
+        self.outputs = [x] + [new((rows, width)) for width in net.sizes[1:]]
+        self._weights_t = [weight.t() for weight in net.weights]
+        bounded = net.output_bound is not None
+        self.y = new((rows, n_out)) if bounded else self.outputs[-1]
+        if n_weight_rows is None:
+            return
+        n = n_weight_rows
+        self.grad_output = grad_output if grad_output is not None else new((rows, n_out))
+        last = len(net.weights) - 1
+        # ∂J/∂(P_i y_i + b_i); for a linear output layer that is ∂J/∂y itself.
+        self._grad_pre = [new((rows, width)) for width in net.sizes[1:]]
+        if not bounded:
+            self._grad_pre[last] = self.grad_output
+        self._grad_pre_n = [grad[:n] for grad in self._grad_pre]
+        self._grad_pre_n_t = [grad.t() for grad in self._grad_pre_n]
+        self._outputs_n = [output[:n] for output in self.outputs]
+        # ∂J/∂y_i for the inputs of layers 1...; ∂J/∂x for rows [n:] of layer 0.
+        self._grad_in = [None] + [new((rows, width)) for width in net.sizes[1:-1]]
+        self.grad_input = new((rows - n, net.sizes[0])) if rows > n else None
+        self._grad_pre0_pass_on = self._grad_pre[0][n:]
+
+    def forward(self) -> torch.Tensor:
+        """The output rows p̂(x) (a buffer, overwritten by the next call)."""
+        net, outputs = self.net, self.outputs
+        last = len(net.weights) - 1
+        for i, (weight_t, bias) in enumerate(zip(self._weights_t, net.biases, strict=True)):
+            torch.addmm(bias, outputs[i], weight_t, out=outputs[i + 1])
+            if i < last:
+                functional.leaky_relu_(outputs[i + 1], net.leaky_alpha)
+        if net.output_bound is not None:
+            outputs[-1].tanh_()
+            torch.mul(outputs[-1], net.output_bound, out=self.y)
+        return self.y
+
+    def backward(self) -> None:
+        """∂J/∂w into the network's `grad` and ∂J/∂x into `grad_input`, after `forward()`."""
+        net, outputs = self.net, self.outputs
+        last = len(net.weights) - 1
+        for i in range(last, -1, -1):
+            grad_pre = self._grad_pre[i]
+            if i < last:
+                _leaky_relu_backward(
+                    self._grad_in[i + 1], outputs[i + 1], net.leaky_alpha, True, grad_input=grad_pre
+                )
+            elif net.output_bound is not None:
+                torch.mul(self.grad_output, net.output_bound, out=grad_pre)
+                _tanh_backward(grad_pre, outputs[i + 1], grad_input=grad_pre)
+            torch.mm(self._grad_pre_n_t[i], self._outputs_n[i], out=net.grad_weights[i])
+            torch.sum(self._grad_pre_n[i], 0, out=net.grad_biases[i])
+            if i > 0:
+                torch.mm(grad_pre, net.weights[i], out=self._grad_in[i])
+        if self.grad_input is not None:
+            torch.mm(self._grad_pre0_pass_on, net.weights[0], out=self.grad_input)

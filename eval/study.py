@@ -1,0 +1,147 @@
+"""The report's convergence study: N independently seeded agents per rod, each trained whole.
+
+    python -m eval.study --models long_rod short_rod --seeds 5
+
+Each agent is one ``python -m twin.train`` run in ``<out>/<model>-seed<k>/``, run in parallel
+worker processes. A stopped study resumes: finished runs are kept, interrupted ones continue
+from their last checkpoint. Writes ``study.json`` (per agent: the final noise-free trial's
+swing-up time and whether it held, and the mean reward per simulated minute), the figure
+``convergence.png`` (mean reward per minute with a ±1 std band, one panel per rod, like the
+report's Fig. convergence), and prints a table of successes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from twin import train
+from twin.training_log import write_text_atomically
+
+DEFAULT_OUT = train.LOGS_DIR / "study"
+
+
+def run_agent(out: Path, model: str, seed: int, minutes: float, extra: list[str]) -> Path:
+    """Train one agent to completion: skip if done, resume if interrupted, else start."""
+    run = out / f"{Path(model).stem}-seed{seed}"
+    if (run / "agent.safetensors").is_file():
+        return run
+    if list((run / "checkpoints").glob("step-*")):
+        train.main(["--resume", str(run), "--no-progress"])
+    else:
+        args = ["--model", model, "--seed", str(seed), "--minutes", str(minutes)]
+        train.main([*args, "--out", str(run), "--no-progress", *extra])
+    return run
+
+
+def summarise(run: Path) -> dict:
+    lines = [json.loads(text) for text in (run / "metrics.jsonl").read_text().splitlines()]
+    config = json.loads((run / "config.json").read_text())
+    final = lines[-1]["eval"]
+    return {
+        "run": run.name,
+        "model": config["train"]["model"],
+        "seed": config["train"]["seed"],
+        "swing_up_time_s": final["swing_up_time_s"],
+        "held": final["held"],
+        "hard_limit_hits": lines[-1]["hard_limit_hits"],
+        "minutes": [line["minute"] for line in lines],
+        "mean_reward": [line["mean_reward"] for line in lines],
+        "trials": [line["eval"] for line in lines if "eval" in line],
+    }
+
+
+def success_table(agents: list[dict]) -> list[dict]:
+    table = []
+    for model in dict.fromkeys(a["model"] for a in agents):
+        runs = [a for a in agents if a["model"] == model]
+        held_times = [a["swing_up_time_s"] for a in runs if a["held"]]
+        table.append(
+            {
+                "model": model,
+                "agents": len(runs),
+                "swung_up": sum(a["swing_up_time_s"] is not None for a in runs),
+                "held": len(held_times),
+                "median_swing_up_time_s": float(np.median(held_times)) if held_times else None,
+            }
+        )
+    return table
+
+
+def plot_convergence(agents: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    models = list(dict.fromkeys(a["model"] for a in agents))
+    fig, axes = plt.subplots(1, len(models), figsize=(6 * len(models), 4), squeeze=False)
+    for ax, model in zip(axes[0], models, strict=True):
+        runs = [a for a in agents if a["model"] == model]
+        length = min(len(a["mean_reward"]) for a in runs)
+        rewards = np.array([a["mean_reward"][:length] for a in runs])
+        minutes = np.array(runs[0]["minutes"][:length])
+        mean, std = rewards.mean(axis=0), rewards.std(axis=0)
+        ax.fill_between(minutes, mean - std, mean + std, alpha=0.3, label="±1 std")
+        ax.plot(minutes, mean, label=f"mean of {len(runs)} agents")
+        ax.axhline(0.05, color="gray", linestyle=":", label="r_max = 1 - γ")
+        ax.set(title=model, xlabel="simulated training time [min]", ylabel="mean reward per step")
+        ax.legend(loc="lower right")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    partial = path.with_name(f".{path.name}.partial.png")
+    fig.savefig(partial, dpi=120)
+    plt.close(fig)
+    os.replace(partial, path)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(
+        prog="python -m eval.study",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--models", nargs="+", default=["long_rod", "short_rod"])
+    parser.add_argument("--seeds", type=int, default=5, help="agents per model (seeds 0..N-1)")
+    parser.add_argument("--minutes", type=float, default=train.TrainConfig.minutes)
+    parser.add_argument("--workers", type=int, default=os.cpu_count(), help="parallel runs")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="study directory")
+    parser.add_argument(
+        "--train-arg",
+        action="append",
+        default=[],
+        metavar="ARG",
+        help="passed on to twin.train for new runs, e.g. --train-arg=--bring-down-after=0",
+    )
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    jobs = [(m, s) for m in args.models for s in range(args.seeds)]
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        futures = [
+            pool.submit(run_agent, args.out, m, s, args.minutes, args.train_arg) for m, s in jobs
+        ]
+        for future in tqdm(as_completed(futures), total=len(futures), unit="agent"):
+            future.result()
+    agents = [summarise(args.out / f"{Path(m).stem}-seed{s}") for m, s in jobs]
+    study = {"agents": agents, "table": success_table(agents)}
+    write_text_atomically(args.out / "study.json", json.dumps(study, indent=1))
+    plot_convergence(agents, args.out / "convergence.png")
+    print(f"{'model':<12}{'agents':>7}{'swung up':>10}{'held':>6}{'median swing-up [s]':>21}")
+    for row in study["table"]:
+        median = row["median_swing_up_time_s"]
+        median_text = "-" if median is None else f"{median:.2f}"
+        print(
+            f"{row['model']:<12}{row['agents']:>7}{row['swung_up']:>10}{row['held']:>6}"
+            f"{median_text:>21}"
+        )
+    return study
+
+
+if __name__ == "__main__":
+    main()
