@@ -72,6 +72,7 @@ def sb3_steps_per_second(steps: int, model: str) -> float:
     """SB3 DDPG with the report's sizes, batch, memory and one update per step."""
     import torch
     from stable_baselines3 import DDPG
+    from stable_baselines3.common.logger import Logger
 
     from twin.gym_adapter import TwinGymEnv
 
@@ -93,6 +94,7 @@ def sb3_steps_per_second(steps: int, model: str) -> float:
         device="cpu",
         seed=0,
     )
+    agent.set_logger(Logger(folder=None, output_formats=[]))  # writes no log folder
     agent.learn(200)  # warm-up: the memory holds a batch, updates have started
     start = time.perf_counter()
     agent.learn(steps, reset_num_timesteps=False)

@@ -83,18 +83,16 @@ def model2_rhs(length_m):
     return rhs
 
 
+def integrate(rhs, initial_state, t_s):
+    return solve_ivp(
+        rhs, (0, DURATION_S), initial_state, t_eval=t_s, rtol=1e-9, atol=1e-10, max_step=1e-3
+    )
+
+
 @pytest.mark.parametrize("length_m", [0.29, 0.135])
 def test_twin_matches_eq_model1(length_m):
     t_s, theta_twin = twin_trajectory(length_m)
-    solution = solve_ivp(
-        model1_rhs(length_m),
-        (0, DURATION_S),
-        [0, 0, THETA0_RAD, 0, 0],
-        t_eval=t_s,
-        rtol=1e-9,
-        atol=1e-10,
-        max_step=1e-3,
-    )
+    solution = integrate(model1_rhs(length_m), [0, 0, THETA0_RAD, 0, 0], t_s)
     error = np.abs(solution.y[2] - theta_twin)
     assert np.ptp(theta_twin) > 1.0, "the profile must actually swing the pendulum"
     assert error.max() < MODEL1_TOL_RAD, f"max |θ_twin - θ_model1| = {error.max():.4f} rad"
@@ -103,15 +101,7 @@ def test_twin_matches_eq_model1(length_m):
 @pytest.mark.parametrize("length_m", [0.29, 0.135])
 def test_twin_matches_eq_model2_for_a_stiff_speed_loop(length_m):
     t_s, theta_twin = twin_trajectory(length_m)
-    solution = solve_ivp(
-        model2_rhs(length_m),
-        (0, DURATION_S),
-        [THETA0_RAD, 0],
-        t_eval=t_s,
-        rtol=1e-9,
-        atol=1e-10,
-        max_step=1e-3,
-    )
+    solution = integrate(model2_rhs(length_m), [THETA0_RAD, 0], t_s)
     error = np.abs(solution.y[0] - theta_twin)
     assert error.max() < MODEL2_TOL_RAD, f"max |θ_twin - θ_model2| = {error.max():.4f} rad"
 

@@ -30,6 +30,11 @@ def find(model: str | Path) -> Path:
         if not path.is_file():
             raise FileNotFoundError(f"model file {str(model)!r} does not exist")
         return path.resolve()
+    if not MODELS_DIR.is_dir():
+        raise FileNotFoundError(
+            f"the rig models are not at {MODELS_DIR}: install the project from its checkout "
+            "with `pip install -e .`, or give the path of an MJCF file"
+        )
     candidate = MODELS_DIR / f"{model}.xml"
     if str(model) in _INCLUDED_FILES or not candidate.is_file():
         raise ValueError(

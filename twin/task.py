@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import collections
 import math
+import operator
 
 import numpy as np
 from dm_control.suite import base
@@ -32,6 +33,26 @@ from twin.physics import RigPhysics
 from twin.reward import Region, reward
 from twin.safeguard import Safeguard, Safeguards
 from twin.sensors import Encoders
+
+#: The task's state between steps (attribute paths), as ``get_state`` returns it.
+_STATE = (
+    "v_pll.y",
+    "v_pll.integral",
+    "v_pll.speed",
+    "omega_pll.y",
+    "omega_pll.integral",
+    "omega_pll.speed",
+    "safeguards.position.active",
+    "safeguards.position.direction",
+    "safeguards.angular_speed.active",
+    "x_measured_m",
+    "theta_measured_rad",
+    "a",
+    "v_star_applied_m_s",
+    "active_safeguard",
+    "last_reward",
+    "region",
+)
 
 
 class SwingUp(base.Task):
@@ -147,51 +168,15 @@ class SwingUp(base.Task):
 
     def get_state(self) -> np.ndarray:
         """Everything the task carries from step to step, for exact checkpoints."""
-        return np.array(
-            [
-                self.v_pll.y,
-                self.v_pll.integral,
-                self.v_pll.speed,
-                self.omega_pll.y,
-                self.omega_pll.integral,
-                self.omega_pll.speed,
-                self.safeguards.position.active,
-                self.safeguards.position.direction,
-                self.safeguards.angular_speed.active,
-                self.x_measured_m,
-                self.theta_measured_rad,
-                self.a,
-                self.v_star_applied_m_s,
-                self.active_safeguard,
-                self.last_reward,
-                self.region,
-            ]
-        )
+        return np.array([float(operator.attrgetter(path)(self)) for path in _STATE])
 
     def set_state(self, state: np.ndarray) -> None:
-        """Restore what ``get_state`` returned."""
-        (
-            self.v_pll.y,
-            self.v_pll.integral,
-            self.v_pll.speed,
-            self.omega_pll.y,
-            self.omega_pll.integral,
-            self.omega_pll.speed,
-            position_active,
-            self.safeguards.position.direction,
-            speed_active,
-            self.x_measured_m,
-            self.theta_measured_rad,
-            self.a,
-            self.v_star_applied_m_s,
-            safeguard,
-            self.last_reward,
-            region,
-        ) = (float(value) for value in state)
-        self.safeguards.position.active = bool(position_active)
-        self.safeguards.angular_speed.active = bool(speed_active)
-        self.active_safeguard = Safeguard(int(safeguard))
-        self.region = Region(int(region))
+        """Restore what ``get_state`` returned; flags and enums get their types back."""
+        for path, value in zip(_STATE, state, strict=True):
+            owner_path, _, name = path.rpartition(".")
+            owner = operator.attrgetter(owner_path)(self) if owner_path else self
+            kind = type(getattr(owner, name))
+            setattr(owner, name, kind(int(value)) if issubclass(kind, int) else float(value))
 
     def get_termination(self, physics: RigPhysics) -> float | None:
         """Discount 1 (truncation) at the hard shutdown |x| > x_max, else None (continue)."""

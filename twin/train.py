@@ -40,7 +40,7 @@ from twin.config import ControlConfig
 from twin.snapshot import get_env_state, set_env_state
 from twin.trial import UPRIGHT_RAD, run_trial, swing_up_time_s
 
-LOGS_DIR = Path(__file__).resolve().parent.parent / "logs"
+LOGS_DIR = Path("logs")  # relative to where the run is started, as the README's commands do
 STEPS_PER_MINUTE = 3000  # at f_s = 50 Hz
 
 
