@@ -60,6 +60,11 @@ class ReplayMemory:
         row[self.reward] = reward
         row[self.discount] = discount
         row[self.next_obs] = next_obs
+        if not np.isfinite(row).all():
+            raise ValueError(
+                "ReplayMemory.add: a transition must be finite, got "
+                f"obs={obs}, action={action}, reward={reward}, next_obs={next_obs}"
+            )
         self.index = (self.index + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 

@@ -48,9 +48,15 @@ class NumpyActor:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Action(s) for one observation (obs_dim,) -> (action_dim,) or a batch (N, obs_dim).
 
-        Returns a new array in the parameters' dtype.
+        Returns a new array in the parameters' dtype. A wrong width or a non-finite value is a
+        clear error: a NaN would otherwise pass straight through to the speed command.
         """
         y = np.asarray(obs, dtype=self._dtype)
+        if y.shape[-1:] != (self.weights[0].shape[1],) or not np.isfinite(y).all():
+            raise ValueError(
+                f"observation must be finite with {self.weights[0].shape[1]} features "
+                f"(last axis), got shape {y.shape}: {y}"
+            )
         for weight_t, bias in self._hidden:
             y = np.dot(y, weight_t) + bias
             y = np.maximum(y, self.leaky_alpha * y)

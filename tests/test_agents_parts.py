@@ -5,7 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from agents import DDPG, DDPGConfig, LinearSchedule, OUNoise, ReplayMemory
+from agents import DDPG, DDPGConfig, LinearSchedule, NumpyActor, OUNoise, ReplayMemory
+from agents.dense import glorot_uniform
 
 REPORT = {  # Tab. symbollist, DDPG part
     "gamma": 0.95,
@@ -144,3 +145,19 @@ def test_the_memory_is_seeded_and_samples_into_a_buffer():
     out = np.empty((64, a.data.shape[1]), np.float32)
     assert b.sample(64, out=out) is out
     np.testing.assert_array_equal(out, a.sample(64))
+
+
+def test_non_finite_or_misshapen_input_is_a_clear_error():
+    config = DDPGConfig(memory_size=10, batch_size=2)
+    memory = ReplayMemory(config.memory_size, config.obs_dim, config.action_dim, 0)
+    with pytest.raises(ValueError, match="transition must be finite"):
+        memory.add(np.full(8, np.nan), np.zeros(1), 0.0, np.zeros(8))
+    assert len(memory) == 0
+    actor = NumpyActor.from_flat(
+        glorot_uniform(config.actor_sizes, np.random.default_rng(0)), config.actor_sizes, 0.3, 1.5
+    )
+    with pytest.raises(ValueError, match="must be finite with 8 features"):
+        actor(np.array([0.0] * 7 + [np.nan]))
+    with pytest.raises(ValueError, match=r"got shape \(5,\)"):
+        actor(np.zeros(5))
+    assert actor(np.zeros((3, 8))).shape == (3, 1)
