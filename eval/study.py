@@ -18,9 +18,11 @@ import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 from tqdm import tqdm
 
+from eval.plots import save_figure
 from twin import train
 from twin.training_log import write_text_atomically
 
@@ -75,11 +77,6 @@ def success_table(agents: list[dict]) -> list[dict]:
 
 
 def plot_convergence(agents: list[dict], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     models = list(dict.fromkeys(a["model"] for a in agents))
     fig, axes = plt.subplots(1, len(models), figsize=(6 * len(models), 4), squeeze=False)
     for ax, model in zip(axes[0], models, strict=True):
@@ -95,10 +92,7 @@ def plot_convergence(agents: list[dict], path: Path) -> None:
         ax.legend(loc="lower right")
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    partial = path.with_name(f".{path.name}.partial.png")
-    fig.savefig(partial, dpi=120)
-    plt.close(fig)
-    os.replace(partial, path)
+    save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> dict:

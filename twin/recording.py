@@ -7,6 +7,7 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -43,4 +44,60 @@ def send_series(
         entity,
         indexes=[rr.TimeColumn(timeline, duration=np.asarray(times_s, dtype=np.float64))],
         columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)),
+    )
+
+
+def log_rig_geometry(stream: rr.RecordingStream, entity: str, model: mujoco.MjModel) -> None:
+    """The rig's parts under ``entity``, sized from the MJCF: rail, end stops, cart, rod, weight."""
+
+    def box(name: str) -> tuple[np.ndarray, np.ndarray]:
+        geom = model.geom(name)
+        return geom.pos, geom.size
+
+    static = [
+        ("rail", ("rail",), [150, 150, 160]),
+        ("end_stops", ("stop_left", "stop_right"), [200, 50, 50]),
+        ("cart/box", ("cart",), [50, 80, 180]),
+    ]
+    for path, names, color in static:
+        centers, half_sizes = zip(*(box(name) for name in names), strict=True)
+        stream.log(
+            f"{entity}/{path}",
+            rr.Boxes3D(centers=centers, half_sizes=half_sizes, colors=color),
+            static=True,
+        )
+    weight = model.geom("bob")
+    stream.log(
+        f"{entity}/cart/pole/rod",
+        rr.LineStrips3D([[[0, 0, 0], weight.pos]], radii=0.004, colors=[220, 220, 220]),
+        static=True,
+    )
+    stream.log(
+        f"{entity}/cart/pole/weight",
+        rr.Points3D([weight.pos], radii=weight.size[0], colors=[230, 150, 30]),
+        static=True,
+    )
+
+
+def send_rig_motion(
+    stream: rr.RecordingStream,
+    entity: str,
+    timeline: str,
+    times_s: np.ndarray,
+    x_m: np.ndarray,
+    theta_rad: np.ndarray,
+) -> None:
+    """The cart's translation and the pole's rotation (θ about −y, see the MJCF) in bulk."""
+    index = [rr.TimeColumn(timeline, duration=np.asarray(times_s, dtype=np.float64))]
+    zeros = np.zeros_like(x_m)
+    stream.send_columns(
+        f"{entity}/cart",
+        indexes=index,
+        columns=rr.Transform3D.columns(translation=np.c_[x_m, zeros, zeros]),
+    )
+    half = np.asarray(theta_rad) / 2
+    stream.send_columns(
+        f"{entity}/cart/pole",
+        indexes=index,
+        columns=rr.Transform3D.columns(quaternion=np.c_[zeros, -np.sin(half), zeros, np.cos(half)]),
     )

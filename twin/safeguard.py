@@ -10,6 +10,8 @@ from __future__ import annotations
 import enum
 import math
 
+import numpy as np
+
 from twin.config import ControlConfig
 
 
@@ -92,3 +94,9 @@ class Safeguards:
         if speed_override is not None:
             return speed_override, Safeguard.ANGULAR_SPEED
         return min(max(v_star_m_s, -self.v_max_m_s), self.v_max_m_s), Safeguard.NONE
+
+
+def count_activations(active: np.ndarray) -> int:
+    """How often a safeguard switched on in a series of its active flags (rising edges)."""
+    active = np.concatenate([[False], np.asarray(active, dtype=bool)]).astype(int)
+    return int(np.sum(np.diff(active) == 1))

@@ -18,7 +18,7 @@ import rerun.blueprint as rrb
 
 from twin.recording import recording, send_series
 from twin.reward import Region
-from twin.safeguard import Safeguard
+from twin.safeguard import Safeguard, count_activations
 from twin.trial import UPRIGHT_RAD, Trial
 
 #: Per-step series: entity path under /train -> column of the history.
@@ -67,12 +67,6 @@ def step_row(observation, a: float, reward: float) -> list[float]:
     ]
 
 
-def activations(flags: np.ndarray) -> int:
-    """How often a safeguard switched on (rising edges of its 0/1 flag)."""
-    flags = np.concatenate([[0.0], flags])
-    return int(np.sum(np.diff(flags) > 0.5))
-
-
 def minute_metrics(*, minute: float, rows: np.ndarray, counters: dict, **figures) -> dict:
     """One line of metrics.jsonl for the steps ``rows`` of one simulated minute."""
     column = rows.T
@@ -84,7 +78,7 @@ def minute_metrics(*, minute: float, rows: np.ndarray, counters: dict, **figures
         "upright_share": float(np.mean(np.abs(column[_COLUMN["plant/theta_rad"]]) < UPRIGHT_RAD)),
         "region_share": {r.name: float(np.mean(region == r)) for r in Region},
         "safeguard_activations": {
-            name: activations(column[_COLUMN[f"safeguard/{name}"]])
+            name: count_activations(column[_COLUMN[f"safeguard/{name}"]] > 0.5)
             for name in ("position", "angular_speed")
         },
         "safeguard_share": {

@@ -1,0 +1,86 @@
+"""Run a policy in the twin from hanging rest, viewer-free, and write what it did.
+
+    python -m eval.rollout --policy long_rod --model long_rod [--seconds 20] [--x-ref 0.0]
+
+The policy is a trained actor (a ``.safetensors`` path, or the name of one shipped in
+``models/policies/``) or a reference controller by name (``energy_lqr``). Writes into the
+output directory ``metrics.json`` (see ``eval.metrics``), ``timeseries.png`` (x, θ, v* and
+safeguard activity, like the report's Fig. timeseries) and ``rollout.rrd``, a rerun recording of
+the same series and a 3D view of cart and pole (``rerun rollout.rrd``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import rerun.blueprint as rrb
+
+import twin
+from eval.metrics import trial_metrics
+from eval.plots import plot_trial
+from eval.policies import make_policy
+from twin.recording import log_rig_geometry, recording, send_rig_motion, send_series
+from twin.train import LOGS_DIR
+from twin.training_log import write_text_atomically
+from twin.trial import Trial, run_trial
+
+SERIES = ("x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s", "a", "v_star_m_s", "reward")
+SERIES += ("region", "safeguard")
+
+
+def rollout(
+    policy: str | Path, model: str | Path, *, seconds: float = 20.0, x_ref_m: float = 0.0
+) -> tuple[Trial, dict]:
+    """One noise-free trial of ``policy`` on ``model`` and its metrics."""
+    env = twin.make_env(model, time_limit_s=float("inf"), x_ref_m=x_ref_m)
+    trial = run_trial(env, make_policy(policy, model), seconds)
+    return trial, trial_metrics(trial, x_ref_m)
+
+
+def write_rollout(trial: Trial, metrics: dict, model: str | Path, out: Path, title: str) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomically(out / "metrics.json", json.dumps(metrics, indent=1))
+    plot_trial(trial, out / "timeseries.png", title, metrics["swing_up_time_s"])
+    blueprint = rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="/rig", name="rig"),
+            rrb.Vertical(
+                *(rrb.TimeSeriesView(origin=f"/series/{n}", name=n) for n in SERIES[:6]),
+            ),
+        )
+    )
+    with recording(out / "rollout.rrd", blueprint) as stream:
+        log_rig_geometry(stream, "rig", twin.models.load(model))
+        send_rig_motion(stream, "rig", "time", trial.t_s, trial.x_m, trial.theta_rad)
+        for name in SERIES:
+            send_series(stream, f"series/{name}", "time", trial.t_s, getattr(trial, name))
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(
+        prog="python -m eval.rollout",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--policy", required=True, help="actor path, shipped actor or reference")
+    parser.add_argument("--model", default="long_rod", help="model name or MJCF path")
+    parser.add_argument("--seconds", type=float, default=20.0, help="trial length")
+    parser.add_argument("--x-ref", type=float, default=0.0, help="cart reference x_ref [m]")
+    parser.add_argument("--out", type=Path, help="output directory (default logs/rollout-...)")
+    args = parser.parse_args(argv)
+    trial, metrics = rollout(args.policy, args.model, seconds=args.seconds, x_ref_m=args.x_ref)
+    run = {"policy": str(args.policy), "model": str(args.model), "x_ref_m": args.x_ref}
+    metrics = run | metrics
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    out = args.out or LOGS_DIR / f"rollout-{Path(args.policy).stem}-{Path(args.model).stem}-{stamp}"
+    write_rollout(trial, metrics, args.model, out, f"{args.policy} on {args.model}")
+    held = "held" if metrics["held"] else "not held"
+    print(f"{out}: swing-up {metrics['swing_up_time_s']} s ({held})")
+    return metrics
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,34 @@
+"""The shipped policies' cards name a twin.train command that reproduces the run's config."""
+
+import dataclasses
+import json
+import shlex
+
+from agents.config import DDPGConfig
+from eval.ship import train_command
+from twin import train
+from twin.config import ControlConfig
+
+
+def config_json(train_config, agent_config):
+    return {
+        "train": dataclasses.asdict(train_config),
+        "agent": json.loads(agent_config.to_json()),
+        "control": dataclasses.asdict(ControlConfig()),
+    }
+
+
+def test_default_run_is_the_plain_command():
+    config = config_json(train.TrainConfig(seed=4), DDPGConfig(seed=4))
+    assert train_command(config) == "python -m twin.train --model long_rod --seed 4"
+
+
+def test_command_parses_back_to_the_same_config():
+    train_config = train.TrainConfig(model="short_rod", seed=2, minutes=12.5)
+    train_config = dataclasses.replace(train_config, bring_down_after_upright_s=0.0)
+    agent_config = DDPGConfig(seed=2, actor_output_bound=None, huber_critic_loss=True)
+    words = shlex.split(train_command(config_json(train_config, agent_config)))
+    assert words[:3] == ["python", "-m", "twin.train"]
+    args = train.build_parser().parse_args(words[3:])
+    assert (args.model, args.seed, args.minutes, args.bring_down_after) == ("short_rod", 2, 12.5, 0)
+    assert dict(args.agent) == {"actor_output_bound": None, "huber_critic_loss": True}
