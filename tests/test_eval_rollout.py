@@ -1,0 +1,41 @@
+"""eval.rollout writes its three outputs; policies resolve by path and name; the reward map."""
+
+import json
+
+import pytest
+from rerun.chunk import RrdReader
+
+from agents.config import DDPGConfig
+from agents.ddpg import DDPG
+from eval import reward_map, rollout
+from eval.policies import make_policy
+
+
+@pytest.fixture(scope="module")
+def actor_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("actor") / "untrained.safetensors"
+    DDPG(DDPGConfig(seed=1)).save_actor(path)
+    return path
+
+
+def test_rollout_writes_metrics_png_and_recording(actor_path, tmp_path):
+    out = tmp_path / "rollout"
+    args = ["--policy", str(actor_path), "--model", "short_rod", "--seconds", "3"]
+    metrics = rollout.main([*args, "--out", str(out)])
+    assert json.loads((out / "metrics.json").read_text()) == metrics
+    assert metrics["seconds"] == pytest.approx(3.0) and metrics["model"] == "short_rod"
+    assert (out / "timeseries.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    entities = {chunk.entity_path for chunk in RrdReader(out / "rollout.rrd").stream()}
+    assert {"/rig/cart", "/rig/cart/pole", "/rig/rail", "/series/theta_rad"} <= entities
+
+
+def test_unknown_policy_lists_what_is_known(tmp_path):
+    with pytest.raises(ValueError, match="unknown policy 'nobody'.*reference controllers"):
+        make_policy("nobody", "long_rod")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        make_policy(tmp_path / "missing.safetensors", "long_rod")
+
+
+def test_reward_map_writes_a_png(tmp_path):
+    path = reward_map.main(["--out", str(tmp_path / "reward_map.png")])
+    assert path.read_bytes()[:4] == b"\x89PNG"
