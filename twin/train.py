@@ -202,7 +202,8 @@ class Trainer:
             "updates": self._updates,
         }
         save_file(arrays, partial / "trainer.safetensors", metadata={"state": json.dumps(state)})
-        os.chmod(partial, 0o755)
+        for path in (partial, *partial.iterdir()):  # mkdtemp and safetensors make them private
+            os.chmod(path, 0o755 if path.is_dir() else 0o644)
         final = checkpoints / f"step-{self.step:07d}"
         if final.exists():
             shutil.rmtree(final)
