@@ -323,13 +323,28 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FIELD=VALUE",
         help="override a DDPGConfig field, e.g. actor_output_bound=none (repeatable)",
     )
+    parser.add_argument(
+        "--link",
+        choices=("direct", "can"),
+        default="direct",
+        help="direct: agent and twin in one loop; can: through the CAN protocol, a DSP "
+        "emulator and the learner on a simulated 1 Mbit/s bus (twin/can/README.md)",
+    )
+    parser.add_argument(
+        "--realtime", action="store_true", help="with --link can: pace to the wall clock (50 Hz)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
 
 def main(argv: list[str] | None = None) -> Path:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.realtime and args.link != "can":
+        parser.error("--realtime needs --link can")
     if args.resume is not None:
+        if args.link != "direct":
+            parser.error("--resume continues direct runs only")
         out = args.resume
         trainer = Trainer.resume(out)
     else:
@@ -358,7 +373,12 @@ def main(argv: list[str] | None = None) -> Path:
         out = args.out or LOGS_DIR / f"{Path(config.model).stem}-seed{config.seed}-{stamp}"
         out.mkdir(parents=True, exist_ok=True)
         write_config(out, config, agent_config, control)
-        trainer = Trainer(config, DDPG(agent_config), control)
+        if args.link == "can":
+            from twin.can.link import CanTrainer  # here: twin.can.link imports this module
+
+            trainer = CanTrainer(config, DDPG(agent_config), control, realtime=args.realtime)
+        else:
+            trainer = Trainer(config, DDPG(agent_config), control)
     trainer.run(out, progress=not args.no_progress)
     final = trainer.trials[-1]
     print(

@@ -1,0 +1,24 @@
+"""Slow: training through the protocol with 1 % of the frames lost still swings up (-m slow)."""
+
+import pytest
+
+from agents.config import DDPGConfig
+from agents.ddpg import DDPG
+from twin.can.faults import Faults
+from twin.can.link import CanTrainer, LinkConfig
+from twin.config import ControlConfig
+from twin.train import TrainConfig
+
+
+@pytest.mark.slow
+def test_one_percent_frame_loss_still_learns_to_swing_the_short_rod_up(tmp_path):
+    config = TrainConfig(model="short_rod", seed=0, minutes=15, eval_every_minutes=15)
+    control = ControlConfig()
+    agent = DDPG(DDPGConfig(total_steps=config.steps, seed=config.seed, dt_s=control.dt_s))
+    trainer = CanTrainer(config, agent, control, LinkConfig(faults=Faults(drop=0.01)))
+    trainer.run(tmp_path, progress=False)
+    final = trainer.trials[-1]
+    assert final["held"], final
+    bus = trainer.minutes[-1]["bus"]
+    assert bus["dropped_frames"] > 0 and bus["lost_transitions"] > 0
+    assert bus["actor_switches"] > 100  # weights kept coming

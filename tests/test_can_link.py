@@ -1,0 +1,253 @@
+"""DSP emulator and ECD over the simulated bus, with and without faults.
+
+Every transition the ECD learns from is checked against what the DSP did in those two
+consecutive steps; every actor the DSP switches to against a set the ECD sent.
+"""
+
+import threading
+import time
+
+import can
+import numpy as np
+import pytest
+
+import twin
+from agents.config import DDPGConfig
+from agents.ddpg import DDPG
+from twin.can import protocol
+from twin.can.dsp import DSP, DSPConfig
+from twin.can.ecd import ECD, ECDConfig
+from twin.can.faults import Faults
+from twin.can.link import Link, LinkConfig
+from twin.can.protocol import Format, Mode
+
+SMALL = DDPGConfig(
+    actor_hidden=(16, 16), critic_hidden=(32, 32), batch_size=16, memory_size=4000, seed=1
+)
+FAST = LinkConfig(
+    dsp=DSPConfig(bring_down_after_upright_s=0.0),
+    ecd=ECDConfig(weight_period_s=0.5),
+)
+QUANTUM = 3e-4  # the step frames' resolution, in observation units
+
+
+class Harness:
+    """A link plus what the DSP did each step, the sets the ECD sent, what the ECD learnt."""
+
+    def __init__(self, config=FAST, agent_config=SMALL):
+        self.env = twin.make_env("short_rod", seed=0, time_limit_s=float("inf"))
+        self.link = Link(self.env, DDPG(agent_config), config=config)
+        self.truth = {}  # (boot, k) -> (o_k, a_k, r_{k+1})
+        self.sent = {}  # version -> parameters as the DSP should receive them
+        self.learnt = []
+        self.frames = can.BufferedReader()
+        self.link.bus.listeners.append(self.frames)
+        self.switches = []
+        ecd = self.link.ecd
+        start, learn = ecd.sender.start, ecd._learn
+
+        def record_start(version, params, fmt, now_s):
+            self.sent[version] = params.astype(fmt.dtype).astype(np.float32)
+            start(version, params, fmt, now_s)
+
+        def record_learn(transition):
+            self.learnt.append(transition)
+            learn(transition)
+
+        ecd.sender.start, ecd._learn = record_start, record_learn
+
+    def run(self, seconds, poll_ecd=True):
+        ticks = []
+        for _ in range(round(seconds / 0.02)):
+            dsp = self.link.dsp
+            key = (dsp.config.boot, dsp.step)
+            observation = dsp.observation["features"].copy()
+            tick = self.link.step(poll_ecd)
+            self.truth[key] = (observation, tick.a, tick.time_step.reward)
+            ticks.append(tick)
+            self.check_actor()
+        assert self.link.dsp.counters["hard_limit_hits"] == 0  # no restarts in the truth
+        return ticks
+
+    def check_actor(self):
+        dsp = self.link.dsp
+        if dsp.actor is None:
+            return
+        if not self.switches or self.switches[-1] != (dsp.config.boot, dsp.active_version):
+            self.switches.append((dsp.config.boot, dsp.active_version))
+        pairs = zip(dsp.actor.weights, dsp.actor.biases, strict=True)
+        flat = np.concatenate([p.ravel() for pair in pairs for p in pair])
+        np.testing.assert_array_equal(flat, self.sent[dsp.active_version])
+
+    def check_transitions(self):
+        for t in self.learnt:
+            o, a, r = self.truth[(t.boot, t.step)]
+            o_next = self.truth[(t.boot, t.step + 1)][0]
+            np.testing.assert_allclose(t.observation, o, atol=QUANTUM)
+            np.testing.assert_allclose(t.next_observation, o_next, atol=QUANTUM)
+            assert t.action == pytest.approx(a, rel=1e-6, abs=1e-7)
+            assert t.reward == pytest.approx(r, rel=1e-6, abs=1e-9)
+
+    def drain_frames(self):
+        return list(iter(lambda: self.frames.get_message(0.0), None))
+
+    def close(self):
+        self.link.close()
+
+
+@pytest.fixture
+def harness():
+    made = []
+
+    def make(**kwargs):
+        made.append(Harness(**kwargs))
+        return made[-1]
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def test_a_clean_link_learns_from_every_step_and_runs_every_set_sent(harness):
+    h = harness()
+    ticks = h.run(6.0)
+    h.check_transitions()
+    trained = sum(t.mode is Mode.TRAIN for t in ticks)
+    assert trained > 250 and len(h.learnt) >= trained - 2
+    assert [v for _, v in h.switches] == list(range(1, len(h.switches) + 1))
+    assert len(h.switches) >= 10
+    assert h.link.ecd.agent.update_count == h.link.ecd.step - SMALL.batch_size + 1
+
+
+@pytest.mark.parametrize(
+    "faults",
+    [
+        Faults(drop=0.03),
+        Faults(duplicate=0.05),
+        Faults(reorder=0.05),
+        Faults(delay=0.05, delay_s=0.03),
+        Faults(corrupt=0.002),
+        Faults(drop=0.01, duplicate=0.01, reorder=0.01, delay=0.01, corrupt=0.001, seed=4),
+    ],
+    ids=["drop", "duplicate", "reorder", "delay", "corrupt", "all"],
+)
+def test_faults_never_pair_across_a_gap_nor_switch_to_a_partial_actor(harness, faults):
+    h = harness(config=LinkConfig(dsp=FAST.dsp, ecd=FAST.ecd, faults=faults))
+    ticks = h.run(8.0)
+    h.check_transitions()
+    assert len(h.switches) >= 3  # sets still get through
+    trained = sum(t.mode is Mode.TRAIN for t in ticks)
+    assert len(h.learnt) > 0.7 * trained
+    link = h.link
+    if faults.corrupt:
+        rejected = link.dsp.counters["rejected_frames"] + link.dsp.counters["rejected_sets"]
+        assert rejected + link.ecd.counters["rejected_frames"] > 0
+
+
+def test_corrupted_weight_chunks_are_rejected_and_the_last_good_actor_kept(harness):
+    config = LinkConfig(dsp=FAST.dsp, ecd=FAST.ecd, faults=Faults(corrupt=0.01, seed=2))
+    h = harness(config=config)
+    h.run(8.0)
+    assert h.link.dsp.counters["rejected_sets"] > 0 and len(h.switches) >= 2
+
+
+@pytest.mark.parametrize("on_loss", ["hold", "stop"])
+def test_an_ecd_that_stops_mid_transfer(harness, on_loss):
+    dsp_config = DSPConfig(bring_down_after_upright_s=0.0, on_heartbeat_loss=on_loss)
+    h = harness(config=LinkConfig(dsp=dsp_config, ecd=FAST.ecd))
+    h.run(1.0)
+    ecd = h.link.ecd
+    while ecd.sender.transfer is None or len(ecd.sender.transfer.queue) < 50:
+        h.run(0.02)  # until a transfer has begun but is far from done
+    version, actor = h.link.dsp.active_version, h.link.dsp.actor
+    h.drain_frames()
+    ticks = h.run(2.0, poll_ecd=False)
+    assert h.link.dsp.active_version == version and h.link.dsp.actor is actor
+    measured = protocol.DATABASE.get_message_by_name("DspMeasured").frame_id
+    assert sum(m.arbitration_id == measured for m in h.drain_frames()) == len(ticks)
+    late = ticks[30:]  # the 0.5 s heartbeat timeout has passed
+    expected = Mode.RUN if on_loss == "hold" else Mode.STOP
+    assert all(t.mode is expected for t in late) and h.link.dsp.heartbeat_lost
+    if on_loss == "stop":
+        assert all(t.a == 0.0 for t in late)
+    else:
+        assert any(t.a != 0.0 for t in late)
+    h.run(1.5)  # the ECD is back
+    assert h.link.dsp.mode is Mode.TRAIN and h.link.dsp.active_version != version
+    h.check_transitions()
+
+
+def test_a_dsp_restart_mid_transfer(harness):
+    h = harness()
+    h.run(1.0)
+    ecd = h.link.ecd
+    while ecd.sender.transfer is None or len(ecd.sender.transfer.queue) < 50:
+        h.run(0.02)
+    h.link.restart_dsp()
+    assert h.link.dsp.actor is None and h.link.dsp.config.boot == 1
+    h.drain_frames()
+    ticks = h.run(2.0)
+    assert ecd.counters["dsp_restarts"] == 1
+    measured = protocol.DATABASE.get_message_by_name("DspMeasured").frame_id
+    assert sum(m.arbitration_id == measured for m in h.drain_frames()) == len(ticks)
+    assert h.link.dsp.actor is not None and ticks[-1].mode is Mode.TRAIN
+    assert {b for b, _ in h.switches} == {0, 1}
+    h.check_transitions()  # keyed by boot: a transition across the restart would not be found
+    assert {t.boot for t in h.learnt} == {0, 1}
+
+
+def test_transfer_times_and_idle_bus_load_of_the_full_actor(harness):
+    durations = {}
+    for fmt in Format:
+        ecd = ECDConfig(weight_period_s=100.0, float16=fmt is Format.FLOAT16)
+        h = harness(config=LinkConfig(dsp=FAST.dsp, ecd=ecd), agent_config=DDPGConfig())
+        h.run(4.0)
+        ((_, begun_s, switched_s),) = h.link.dsp.accepted
+        durations[fmt] = switched_s - begun_s
+        idle = h.link.bus.stats.window_loads()[2:4]
+    assert 1.6 < durations[Format.FLOAT32] < 1.9
+    assert durations[Format.FLOAT16] == pytest.approx(durations[Format.FLOAT32] / 2, rel=0.05)
+    expected = (50 * 5 * 135 + 10 * 135 + 10 * 95 + 5 * 95) / 1e6  # step frames, beats, mode
+    assert idle == pytest.approx([expected] * 2, rel=1e-3)
+
+
+def test_realtime_paces_to_the_wall_clock():
+    env = twin.make_env("short_rod", seed=0, time_limit_s=float("inf"))
+    link = Link(env, DDPG(SMALL), config=FAST, realtime=True)
+    started = time.monotonic()
+    for _ in range(25):
+        link.step()
+    link.close()
+    assert time.monotonic() - started >= 0.48
+
+
+def test_the_nodes_run_on_plain_python_can_buses_in_two_threads_on_the_wall_clock():
+    """As against the rig: no bus model, no common loop; each node on its own python-can bus."""
+    channel = f"plain-{time.monotonic_ns()}"
+    dsp_bus, ecd_bus = (can.Bus(interface="virtual", channel=channel) for _ in range(2))
+    env = twin.make_env("short_rod", seed=0, time_limit_s=float("inf"))
+    dsp = DSP(dsp_bus, env, SMALL, config=FAST.dsp)
+    ecd = ECD(ecd_bus, DDPG(SMALL), config=FAST.ecd)
+    stop = threading.Event()
+
+    def every(period_s, work):
+        next_s = time.monotonic()
+        while not stop.is_set():
+            work(time.monotonic())
+            next_s += period_s
+            time.sleep(max(0.0, next_s - time.monotonic()))
+
+    threads = [
+        threading.Thread(target=every, args=(0.02, dsp.tick)),
+        threading.Thread(target=every, args=(0.005, ecd.poll)),
+    ]
+    for thread in threads:
+        thread.start()
+    time.sleep(2.0)
+    stop.set()
+    for thread in threads:
+        thread.join()
+    dsp_bus.shutdown()
+    ecd_bus.shutdown()
+    assert dsp.active_version >= 2 and dsp.mode is Mode.TRAIN
+    assert ecd.step > 50 and len(ecd.transfers) >= 1  # the DSP reported a set it got

@@ -1,0 +1,112 @@
+"""The CAN database and its codec: classic frames, round trips, E2E checks, documentation."""
+
+import re
+from pathlib import Path
+
+import can
+import cantools
+import pytest
+
+from twin.can import protocol
+from twin.can.protocol import DATABASE, FrameError
+
+README = Path(protocol.__file__).with_name("README.md")
+
+
+def test_every_frame_is_classic_with_an_11_bit_id_and_at_most_8_bytes():
+    assert len(DATABASE.messages) == 12
+    for message in DATABASE.messages:
+        assert not message.is_extended_frame and message.frame_id < 0x800, message.name
+        assert 0 < message.length <= 8, message.name
+        assert all(s.start + s.length <= 8 * message.length for s in message.signals)
+        assert len(message.senders) == 1, message.name
+
+
+def test_the_readme_documents_every_frame_and_signal_with_its_id_and_period():
+    text = README.read_text()
+    for message in DATABASE.messages:
+        row = re.search(rf"^\| 0x{message.frame_id:03X} \| `{message.name}` \|(.*)$", text, re.M)
+        assert row, f"no table row for {message.name}"
+        period = f"{message.cycle_time} ms" if message.cycle_time else "event"
+        assert period in row.group(1), (message.name, row.group(1))
+        for signal in message.signals:
+            assert f"| `{message.name}.{signal.name}` |" in text, (message.name, signal.name)
+
+
+def sample_signals(message):
+    """Mid-range values for every signal of ``message`` (a quarter of the way into its range)."""
+    values = {}
+    for signal in message.signals:
+        low, high = signal.minimum, signal.maximum
+        if signal.is_float:
+            values[signal.name] = -0.123456
+        else:
+            raw = int((high - low) / signal.scale * 0.25)
+            values[signal.name] = low + raw * signal.scale
+    return values
+
+
+@pytest.mark.parametrize("message", DATABASE.messages, ids=lambda m: m.name)
+def test_every_frame_round_trips_through_python_can_and_cantools(message):
+    values = sample_signals(message)
+    frame = protocol.encode(message.name, values)
+    assert isinstance(frame, can.Message) and not frame.is_extended_id
+    assert frame.arbitration_id == message.frame_id and frame.dlc == message.length
+    name, decoded = protocol.decode(frame)
+    assert name == message.name
+    for signal, value in values.items():
+        if signal != "Crc":
+            assert decoded[signal] == pytest.approx(value, rel=1e-6, abs=1e-9), signal
+
+
+def test_physical_values_are_clipped_to_their_range_and_counters_are_not():
+    frame = protocol.encode("DspEstimated", {"Step": 1, "OmegaHat": 99.0, "VHat": -99.0})
+    decoded = protocol.decode(frame)[1]
+    assert decoded["OmegaHat"] == pytest.approx(32.767)
+    assert decoded["VHat"] == pytest.approx(-3.2768)
+    with pytest.raises(cantools.database.EncodeError, match="Step"):
+        protocol.encode("DspEstimated", {"Step": 1 << 16})
+
+
+@pytest.mark.parametrize("name", ["EcdMode", *protocol.STEP_FRAMES])
+def test_the_e2e_crc_catches_every_single_bit_flip(name):
+    message = DATABASE.get_message_by_name(name)
+    frame = protocol.encode(name, sample_signals(message))
+    for bit in range(8 * frame.dlc):
+        corrupted = bytearray(frame.data)
+        corrupted[bit // 8] ^= 1 << (bit % 8)
+        bad = can.Message(arbitration_id=frame.arbitration_id, data=corrupted, is_extended_id=False)
+        with pytest.raises(FrameError, match="E2E CRC"):
+            protocol.decode(bad)
+
+
+def test_a_frame_under_another_protected_id_fails_its_crc():
+    frame = protocol.encode("DspMeasured", {"Step": 7, "X": 0.1})
+    frame.arbitration_id = DATABASE.get_message_by_name("DspEstimated").frame_id
+    with pytest.raises(FrameError, match="DspEstimated"):
+        protocol.decode(frame)
+
+
+@pytest.mark.parametrize(
+    ("frame", "match"),
+    [
+        (can.Message(arbitration_id=0x7FF, data=bytes(8), is_extended_id=False), "unknown"),
+        (can.Message(arbitration_id=0x100, data=bytes(8), is_extended_id=True), "11-bit"),
+        (can.Message(arbitration_id=0x100, data=bytes(7), is_extended_id=False), "7 data bytes"),
+    ],
+)
+def test_unusable_frames_raise_a_clear_error(frame, match):
+    with pytest.raises(FrameError, match=match):
+        protocol.decode(frame)
+
+
+def test_counters_unwrap_to_the_nearest_value():
+    assert protocol.unwrap(3, 65534, 1 << 16) == 65539
+    assert protocol.unwrap(65535, 2, 1 << 16) == -1
+    assert protocol.unwrap(100, 90, 1 << 16) == 100
+
+
+def test_versions_cycle_through_1_to_65535():
+    assert protocol.next_version(0) == 1
+    assert protocol.next_version(65535) == 1
+    assert protocol.next_version(41) == 42

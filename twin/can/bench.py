@@ -1,0 +1,89 @@
+"""Bus load, actor-transfer time and the DSP's step time, measured on the simulated link.
+
+    python -m twin.can.bench [--seconds 60] [--model long_rod]
+
+Runs the DSP emulator and the ECD (training as in ``--link can``) for the given simulated
+time in three settings: float32 sets every 2 s (the default: back to back), float16 sets
+every second (back to back), and one set only (the bus idle after it). Prints the bus load
+(overall, lowest and highest second), each transfer's duration (WeightsBegin at the DSP to
+the switch), the longest queueing of a step frame, and the DSP's compute time per step
+(mean, 99th percentile, max) against the 20 ms budget, apart for steps during a transfer and
+without. The DSP's times are wall times on this machine, including any time other processes
+took from it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+import twin
+from agents.config import DDPGConfig
+from agents.ddpg import DDPG
+from twin.can.ecd import ECDConfig
+from twin.can.link import Link, LinkConfig
+from twin.config import ControlConfig
+
+SETTINGS = {
+    "float32 every 2 s": ECDConfig(),
+    "float16 every 1 s": ECDConfig(float16=True, weight_period_s=1.0),
+    "one float32 set": ECDConfig(weight_period_s=math.inf),
+}
+
+
+def measure(model: str, seconds: float, ecd: ECDConfig) -> dict:
+    control = ControlConfig()
+    env = twin.make_env(model, seed=0, config=control, time_limit_s=float("inf"))
+    agent = DDPG(DDPGConfig(seed=0))
+    link = Link(env, agent, control, LinkConfig(ecd=ecd))
+    compute_s, transferring = [], []
+    for _ in range(round(seconds / control.dt_s)):
+        transferring.append(link.ecd.sender.transfer is not None)
+        compute_s.append(link.step().compute_s)
+    link.close()
+    compute_s, transferring = np.array(compute_s), np.array(transferring)
+    stats = link.bus.stats
+    loads = np.array(stats.window_loads()[:-1])  # whole seconds only
+    durations = [switched - begun for _, begun, switched in link.dsp.accepted]
+    return {
+        "load_overall": stats.load(link.bus.now_s),
+        "load_idle": float(loads.min()),
+        "load_transfer": float(loads.max()),
+        "transfers": len(durations),
+        "transfer_s": (float(np.min(durations)), float(np.max(durations))),
+        "compute_us": {
+            name: _summary(compute_s[mask])
+            for name, mask in (
+                ("all", slice(None)),
+                ("idle", ~transferring),
+                ("transfer", transferring),
+            )
+        },
+        "overruns": link.dsp.counters["overruns"],
+        "max_queued_frames": stats.max_queued,
+        "step_frames_max_wait_us": 1e6
+        * max(stats.max_wait_s.get(frame_id, 0.0) for frame_id in range(0x100, 0x105)),
+    }
+
+
+def _summary(values: np.ndarray) -> str:
+    us = 1e6 * values
+    return f"mean {us.mean():.0f}, p99 {np.percentile(us, 99):.0f}, max {us.max():.0f} µs"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m twin.can.bench", description=__doc__)
+    parser.add_argument("--model", default="long_rod")
+    parser.add_argument("--seconds", type=float, default=60.0, help="simulated time per format")
+    args = parser.parse_args(argv)
+    for name, ecd in SETTINGS.items():
+        result = measure(args.model, args.seconds, ecd)
+        print(f"{name}:")
+        for name, value in result.items():
+            print(f"  {name}: {value}")
+
+
+if __name__ == "__main__":
+    main()

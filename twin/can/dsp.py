@@ -1,0 +1,279 @@
+"""The DSP emulator: the rig's real-time side at 50 Hz, speaking the CAN protocol.
+
+Each control step k (``tick``): handle what arrived (EcdMode, ECD heartbeats, weight frames);
+choose a_k with the actor in use, numpy only (agents.NumpyActor in float32, what a DSP
+computes); step the twin, whose task does the encoders, PLLs, safeguards, clipping and the
+reward; send the five step frames of k; every 100 ms a DspHeartbeat.
+
+Exploration noise is added here, in train mode: the action has to be ready within the step,
+and asking the ECD for it would put the bus inside the control loop. The OU process (μ, T_s)
+runs on the DSP; σ is the ECD's schedule, sent in EcdMode. The frames carry the action as
+applied, noise included, which is what the ECD stores.
+
+The mode in effect: STOP (command 0) while there is no actor; else the commanded mode while
+ECD heartbeats arrive; without one for ``heartbeat_timeout_s``, RUN with the last good actor
+("hold") or STOP ("stop"), as configured. State frames go out every step in every mode.
+
+Plant restarts, at the hard limit |x| > x_max and at the bring-down once the pole has been
+upright for ``bring_down_after_upright_s`` (as the direct trainer does): the terminal state
+is sent under its own step number without action or reward, and the restart state takes the
+next number, so that no transition pairs the two.
+
+The compute time of a step is the tick's wall time without the twin's ``step``/``reset``
+(the plant): receiving, the actor, the noise and sending, against the budget T_s = 20 ms.
+On a shared machine it includes the time other processes ran, so its maximum is an upper
+bound. (Wall time, because reading the thread's CPU clock took milliseconds per call on
+these machines under load, and getrusage counts in scheduler ticks.)
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import can
+import numpy as np
+
+from agents.config import DDPGConfig
+from agents.dense import param_count
+from agents.noise import OUNoise
+from agents.policy import NumpyActor
+from twin.can import protocol
+from twin.can.protocol import STEP_MODULO, FrameError, Mode
+from twin.can.weights import WeightReceiver, WeightSet, WeightSetError
+from twin.config import ControlConfig
+from twin.trial import UPRIGHT_RAD
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class DSPConfig:
+    """How the emulated DSP behaves besides the control framework (ControlConfig)."""
+
+    heartbeat_timeout_s: float = 0.5
+    on_heartbeat_loss: Literal["hold", "stop"] = "hold"  # RUN with the last actor, or STOP
+    nack_period_s: float = 0.1
+    nacks_per_period: int = 32
+    bring_down_after_upright_s: float = 20.0  # 0: never
+    boot: int = 0  # boot counter, mod 16: a restarted DSP counts on
+    noise_seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.on_heartbeat_loss not in ("hold", "stop"):
+            raise ValueError(
+                f"on_heartbeat_loss must be 'hold' or 'stop', not {self.on_heartbeat_loss!r}"
+            )
+        for name in ("heartbeat_timeout_s", "nack_period_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"DSPConfig.{name} must be > 0")
+        if not self.bring_down_after_upright_s >= 0:
+            raise ValueError("DSPConfig.bring_down_after_upright_s must be >= 0 (0 = never)")
+        if not 0 <= self.boot < protocol.BOOT_MODULO:
+            raise ValueError(f"DSPConfig.boot must lie in 0..{protocol.BOOT_MODULO - 1}")
+
+
+@dataclass(frozen=True)
+class Tick:
+    """What one control step did: the mode in effect, a_k, the twin's time step, compute time."""
+
+    mode: Mode
+    a: float
+    time_step: object  # dm_env.TimeStep after the plant step (before any restart)
+    compute_s: float
+
+
+class DSP:
+    """The emulated DSP on ``bus``, controlling the twin ``env`` (continuing: no time limit)."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        env,
+        actor: DDPGConfig,
+        control: ControlConfig = ControlConfig(),
+        config: DSPConfig = DSPConfig(),
+    ):
+        self.bus, self.env, self.config, self.actor_config = bus, env, config, actor
+        self.dt_s = control.dt_s  # also the compute budget of a step
+        self.receiver = WeightReceiver(
+            param_count(actor.actor_sizes), config.nack_period_s, config.nacks_per_period
+        )
+        self.noise = OUNoise(actor.ou_mu, control.dt_s, config.noise_seed)
+        self.actor: NumpyActor | None = None
+        self.commanded, self.sigma = Mode.STOP, 0.0
+        self.mode = Mode.STOP
+        self.heartbeat_lost = True
+        self.step = 0  # k, not wrapped
+        self.counters = dict.fromkeys(
+            (
+                "hard_limit_hits",
+                "bring_downs",
+                "rejected_frames",
+                "rejected_sets",
+                "non_finite_actions",
+                "overruns",
+            ),
+            0,
+        )
+        self.accepted: list[tuple[int, float, float]] = []  # (version, begin arrived, switched)
+        self._last_heartbeat_s: float | None = None
+        self._observation = env.reset().observation
+        self._restart_pending = False
+        self._upright_steps = 0
+        self._heartbeat = protocol.Cycle("DspHeartbeat")
+        self._heartbeat_counter = 0
+        self._max_compute_s = 0.0  # since the last heartbeat
+        self._plant_s = 0.0  # time in the twin during the current tick
+
+    @property
+    def active_version(self) -> int:
+        return self.receiver.active_version
+
+    @property
+    def observation(self) -> dict:
+        """The twin's observation the coming step starts from (before any plant restart)."""
+        return self._observation
+
+    def tick(self, now_s: float) -> Tick:
+        """Control step k at time ``now_s``."""
+        started = time.perf_counter()
+        self._plant_s = 0.0
+        self._receive(now_s)
+        if self._restart_pending:
+            self._send_state(self._observation)  # the terminal state: no action follows
+            self._observation = self._plant(self.env.reset).observation
+            self.step += 1
+            self._restart_pending = False
+        self.mode = self._mode_in_effect(now_s)
+        a = self._action(self._observation["features"])
+        self._send_state(self._observation)
+        time_step = self._plant(lambda: self.env.step([a]))
+        self._send_command(a, time_step)
+        self._restart_pending = self._plant_restarts(time_step)
+        self._observation = time_step.observation
+        self.step += 1
+        for signals in self.receiver.nacks(now_s):
+            self.bus.send(protocol.encode("WeightsNack", signals))
+        self._send_heartbeat(now_s)
+        compute_s = time.perf_counter() - started - self._plant_s
+        self._max_compute_s = max(self._max_compute_s, compute_s)
+        self.counters["overruns"] += compute_s > self.dt_s
+        return Tick(self.mode, a, time_step, compute_s)
+
+    def _plant(self, run):
+        """``run()`` (the twin), its time kept out of the step's compute time."""
+        started = time.perf_counter()
+        result = run()
+        self._plant_s += time.perf_counter() - started
+        return result
+
+    def _receive(self, now_s: float) -> None:
+        while (frame := self.bus.recv(0.0)) is not None:
+            try:
+                self._handle(*protocol.decode(frame), now_s)
+            except FrameError as error:
+                self.counters["rejected_frames"] += 1
+                log.debug("DSP: %s", error)
+            except WeightSetError as error:
+                self.counters["rejected_sets"] += 1
+                log.warning("DSP keeps actor v%d: %s", self.active_version, error)
+
+    def _handle(self, name: str, signals: dict, now_s: float) -> None:
+        accepted: WeightSet | None = None
+        if name == "EcdMode":
+            if signals["Mode"] not in tuple(Mode):
+                raise FrameError(f"EcdMode with undefined mode {signals['Mode']}")
+            self.commanded, self.sigma = Mode(signals["Mode"]), signals["Sigma"]
+        elif name == "EcdHeartbeat":
+            self._last_heartbeat_s = now_s
+        elif name == "WeightsBegin":
+            self.receiver.begin(signals["Version"], signals["Params"], signals["Format"], now_s)
+        elif name == "WeightsChunk":
+            accepted = self.receiver.chunk(signals["Index"], signals["Data"])
+        elif name == "WeightsCommit":
+            accepted = self.receiver.commit(signals["Version"], signals["Crc32"])
+        if accepted is not None:
+            c = self.actor_config
+            self.actor = NumpyActor.from_flat(
+                accepted.params, c.actor_sizes, c.leaky_alpha, c.actor_output_bound
+            )
+            self.accepted.append((accepted.version, accepted.begun_s, now_s))
+
+    def _mode_in_effect(self, now_s: float) -> Mode:
+        last = self._last_heartbeat_s
+        self.heartbeat_lost = last is None or now_s - last > self.config.heartbeat_timeout_s
+        if self.actor is None:
+            return Mode.STOP
+        if self.heartbeat_lost:
+            return Mode.RUN if self.config.on_heartbeat_loss == "hold" else Mode.STOP
+        return self.commanded
+
+    def _action(self, features: np.ndarray) -> float:
+        if self.mode is Mode.STOP:
+            return 0.0
+        a = float(self.actor(features)[0])
+        if self.mode is Mode.TRAIN:
+            a += self.noise.sample(self.sigma)
+        if not math.isfinite(a):  # float32 overflow of a diverged actor: hold the cart
+            self.counters["non_finite_actions"] += 1
+            return 0.0
+        return a
+
+    def _header(self) -> dict[str, int]:
+        return {"Step": self.step % STEP_MODULO, "Boot": self.config.boot}
+
+    def _send_state(self, observation) -> None:
+        header = self._header()
+        x_m, theta_rad = observation["measured"]
+        v_hat_m_s, omega_hat_rad_s = observation["estimates"]
+        v_applied_m_s = observation["command"][1]
+        frames = (
+            ("DspMeasured", {"X": x_m, "Theta": theta_rad}),
+            ("DspEstimated", {"VHat": v_hat_m_s, "OmegaHat": omega_hat_rad_s}),
+            ("DspSetpoints", {"VApplied": v_applied_m_s, "XRef": self.env.task.x_ref_m}),
+        )
+        for name, signals in frames:
+            self.bus.send(protocol.encode(name, header | signals))
+
+    def _send_command(self, a: float, time_step) -> None:
+        header = self._header()
+        observation = time_step.observation
+        action = {"A": a, "Mode": self.mode, "Safeguard": int(observation["safeguard"])}
+        self.bus.send(protocol.encode("DspAction", header | action))
+        reward = {"R": time_step.reward, "Region": int(observation["region"])}
+        self.bus.send(protocol.encode("DspReward", header | reward))
+
+    def _plant_restarts(self, time_step) -> bool:
+        """Whether the twin restarts before the next step: hard limit, or the bring-down."""
+        if time_step.last():
+            self.counters["hard_limit_hits"] += 1
+            return True
+        upright = abs(time_step.observation["true_state"][2]) < UPRIGHT_RAD
+        self._upright_steps = self._upright_steps + 1 if upright else 0
+        limit_s = self.config.bring_down_after_upright_s
+        if limit_s > 0 and self._upright_steps * self.dt_s >= limit_s:
+            self._upright_steps = 0
+            self.counters["bring_downs"] += 1
+            return True
+        return False
+
+    def _send_heartbeat(self, now_s: float) -> None:
+        if not self._heartbeat.due(now_s):
+            return
+        signals = {
+            "Counter": self._heartbeat_counter,
+            "ActiveVersion": self.active_version,
+            "Mode": self.mode,
+            "HeartbeatLost": self.heartbeat_lost,
+            "Boot": self.config.boot,
+            "StepTimeMax": min(round(self._max_compute_s * 1e6), 65535),
+            "RejectedSets": self.counters["rejected_sets"] % 256,
+            "Overruns": self.counters["overruns"] % 256,
+        }
+        self.bus.send(protocol.encode("DspHeartbeat", signals))
+        self._heartbeat_counter = (self._heartbeat_counter + 1) % 256
+        self._max_compute_s = 0.0

@@ -1,0 +1,184 @@
+"""The learner on the edge-computing device (ECD): DDPG from CAN frames, actor weights back.
+
+``poll(now_s)`` is one round; call it at least once per control period (on the rig with
+``time.monotonic()``):
+
+- every frame that arrived: step frames become transitions (transitions.py); a DspHeartbeat
+  says which actor the DSP runs and, by a new Boot, that it restarted; a NACK re-queues chunks;
+- each new transition of train mode goes into the replay memory and is followed by one DDPG
+  update (from batch_size on), so that learning per simulated second is the direct trainer's;
+  the schedules (σ, learning rates) run on the number of transitions stored;
+- its heartbeat every 100 ms, and EcdMode with σ every 200 ms and on a change of mode;
+- the actor streams back: a new transfer ``weight_period_s`` after the last began (at once
+  while the DSP has none), float32 or float16, paced to ``weight_bus_share`` of the bitrate,
+  so that the DSP's frames keep their slots and the node's transmit queue stays short (a
+  socketcan queue is FIFO: a flood of chunks would hold the heartbeat up behind it).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import can
+import numpy as np
+
+from agents.ddpg import DDPG
+from twin.can import protocol
+from twin.can.bus import BITRATE_BPS, frame_bits
+from twin.can.protocol import STEP_FRAMES, Format, FrameError, Mode
+from twin.can.transitions import Transition, TransitionAssembler
+from twin.can.weights import WeightSender
+from twin.config import ControlConfig
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ECDConfig:
+    """The learner's side of the protocol: weight streaming, status periods, assembly window."""
+
+    # From one transfer's start to the next. 2 s is as often as float32 sets fit the bus (at
+    # 90 %); with a set only every 5 s, the long rod learned far later (README, Measured).
+    weight_period_s: float = 2.0
+    float16: bool = False  # weights as float16: half the bus time, ~3 significant digits
+    weight_bus_share: float = 0.9  # of the bitrate, for weight frames
+    bitrate_bps: int = BITRATE_BPS
+    ack_timeout_s: float = 0.3  # commit sent again without an answer for this long
+    window_steps: int = 16  # steps of frames kept for pairing
+
+    def __post_init__(self) -> None:
+        for name in ("weight_period_s", "ack_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ECDConfig.{name} must be > 0")
+        if not 0 < self.weight_bus_share <= 1:
+            raise ValueError(
+                f"ECDConfig.weight_bus_share must lie in (0, 1], got {self.weight_bus_share}"
+            )
+        if not self.bitrate_bps > 0:
+            raise ValueError("ECDConfig.bitrate_bps must be > 0")
+
+
+class ECD:
+    """The DDPG learner on ``bus``: transitions in, updates, actor weights out."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        agent: DDPG,
+        control: ControlConfig = ControlConfig(),
+        config: ECDConfig = ECDConfig(),
+    ):
+        self.bus, self.agent, self.config = bus, agent, config
+        self.assembler = TransitionAssembler(control, config.window_steps)
+        self.sender = WeightSender(config.ack_timeout_s)
+        self.mode = Mode.TRAIN
+        self.learning = True
+        self.step = 0  # transitions stored: the schedules' step index k
+        self.version = 0  # the newest weight set sent
+        self.final_version: int | None = None  # the set sent after `finish`
+        self.dsp_boot: int | None = None
+        self.dsp_version: int | None = None  # ActiveVersion of the last DspHeartbeat
+        self.transfers: list[tuple[int, float, float]] = []  # (version, began, reported active)
+        self.counters = dict.fromkeys(("rejected_frames", "dsp_restarts", "not_train"), 0)
+        self._losses, self._loss_count = np.zeros(2), 0
+        self._frames_per_s = config.weight_bus_share * config.bitrate_bps / frame_bits(8)
+        self._max_credit = self._frames_per_s * control.dt_s  # one control period's worth
+        self._credit = 0.0
+        self._last_poll_s: float | None = None
+        self._next_transfer_s = 0.0
+        self._heartbeat = protocol.Cycle("EcdHeartbeat")
+        self._mode_cycle = protocol.Cycle("EcdMode")
+        self._mode_sent: Mode | None = None
+        self._heartbeat_counter = self._mode_counter = 0
+
+    @property
+    def deployed(self) -> bool:
+        """After ``finish``: the DSP runs the final actor."""
+        return self.final_version is not None and self.dsp_version == self.final_version
+
+    def poll(self, now_s: float) -> None:
+        while (frame := self.bus.recv(0.0)) is not None:
+            try:
+                self._handle(*protocol.decode(frame), now_s)
+            except FrameError as error:
+                self.counters["rejected_frames"] += 1
+                log.debug("ECD: %s", error)
+        self._send_status(now_s)
+        self._send_weights(now_s)
+
+    def finish(self) -> None:
+        """End training: no more updates, run mode, and the final actor sent next."""
+        self.learning = False
+        self.mode = Mode.RUN
+        self._next_transfer_s = -np.inf
+
+    def take_losses(self) -> tuple[np.ndarray, int]:
+        """Sums of (critic, actor) loss and the number of updates since the last call."""
+        taken = self._losses, self._loss_count
+        self._losses, self._loss_count = np.zeros(2), 0
+        return taken
+
+    def _handle(self, name: str, signals: dict, now_s: float) -> None:
+        if name in STEP_FRAMES:
+            for transition in self.assembler.add(name, signals):
+                self._learn(transition)
+        elif name == "DspHeartbeat":
+            if self.dsp_boot is not None and signals["Boot"] != self.dsp_boot:
+                self.counters["dsp_restarts"] += 1
+                if self.sender.transfer is not None:  # the DSP lost it: from the begin again
+                    self.sender.nack(self.sender.transfer.version, 0, 0)
+            self.dsp_boot, self.dsp_version = signals["Boot"], signals["ActiveVersion"]
+            done = self.sender.done(self.dsp_version)
+            if done is not None:
+                self.transfers.append((done.version, done.started_s, now_s))
+        elif name == "WeightsNack":
+            self.sender.nack(signals["Version"], signals["Index"], signals["Count"])
+
+    def _learn(self, transition: Transition) -> None:
+        if not self.learning or transition.mode is not Mode.TRAIN:
+            self.counters["not_train"] += 1
+            return
+        agent = self.agent
+        agent.memory.add(
+            transition.observation,
+            np.array([transition.action]),
+            transition.reward,
+            transition.next_observation,
+        )
+        if len(agent.memory) >= agent.config.batch_size:
+            info = agent.update(self.step)
+            self._losses += (info["critic_loss"], info["actor_loss"])
+            self._loss_count += 1
+        self.step += 1
+
+    def _send_status(self, now_s: float) -> None:
+        if self._heartbeat.due(now_s):
+            updates = self.agent.update_count % (1 << 24)
+            signals = {"Counter": self._heartbeat_counter, "Updates": updates}
+            self.bus.send(protocol.encode("EcdHeartbeat", signals))
+            self._heartbeat_counter = (self._heartbeat_counter + 1) % 256
+        if self._mode_cycle.due(now_s) or self.mode != self._mode_sent:
+            sigma = self.agent.sigma(self.step) if self.mode is Mode.TRAIN else 0.0
+            signals = {"Counter": self._mode_counter, "Mode": self.mode, "Sigma": sigma}
+            self.bus.send(protocol.encode("EcdMode", signals))
+            self._mode_sent = self.mode
+            self._mode_counter = (self._mode_counter + 1) % 16
+
+    def _send_weights(self, now_s: float) -> None:
+        elapsed_s = 0.0 if self._last_poll_s is None else now_s - self._last_poll_s
+        self._last_poll_s = now_s
+        self._credit = min(self._credit + elapsed_s * self._frames_per_s, self._max_credit)
+        if self.sender.transfer is None and (
+            now_s >= self._next_transfer_s or self.dsp_version == 0
+        ):
+            self.version = protocol.next_version(self.version)
+            fmt = Format.FLOAT16 if self.config.float16 else Format.FLOAT32
+            self.sender.start(self.version, self.agent.actor.params.numpy(), fmt, now_s)
+            self._next_transfer_s = now_s + self.config.weight_period_s
+            if not self.learning:
+                self.final_version = self.version
+        frames = self.sender.frames(int(self._credit), now_s)
+        self._credit -= len(frames)
+        for frame in frames:
+            self.bus.send(frame)

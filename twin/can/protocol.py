@@ -1,0 +1,129 @@
+"""The CO3620 CAN protocol: the frames of ``co3620.dbc`` as python-can messages, via cantools.
+
+Encoding and decoding are cantools' (``Message.encode``/``decode`` on the DBC); the end-to-end
+CRC of the frames that carry a ``Crc`` signal is cantools' AUTOSAR profile-2 CRC-8 with the
+frame id's low byte as data id. Physical signals are clipped to their DBC range before
+encoding (cantools raises otherwise); integer counters are not, so an out-of-range counter is
+an error. A frame that cannot be used raises ``FrameError``, which names it and says why.
+"""
+
+from __future__ import annotations
+
+import enum
+from pathlib import Path
+
+import can
+import cantools
+from cantools.autosar.end_to_end import apply_profile2_crc, check_profile2_crc
+
+DBC_PATH = Path(__file__).with_name("co3620.dbc")
+DATABASE = cantools.database.load_file(DBC_PATH)
+
+STEP_MODULO = 1 << 16  # Step signals
+BOOT_MODULO = 1 << 4  # Boot signals
+VERSION_MODULO = 1 << 16  # weight-set versions; 0 means "no actor"
+CHUNK_BYTES = 6  # image bytes per WeightsChunk
+MAX_CHUNKS = 1 << 16  # WeightsChunk.Index is 16 bits
+
+#: The five frames a DSP sends each control step: the state (o_k) first, then the command.
+STATE_FRAMES = ("DspMeasured", "DspEstimated", "DspSetpoints")
+COMMAND_FRAMES = ("DspAction", "DspReward")
+STEP_FRAMES = STATE_FRAMES + COMMAND_FRAMES
+
+
+class Mode(enum.IntEnum):
+    """What the DSP does with its actor (EcdMode.Mode, DspHeartbeat.Mode, DspAction.Mode)."""
+
+    STOP = 0  # command 0: the speed loop holds the cart
+    TRAIN = 1  # actor + exploration noise
+    RUN = 2  # actor alone
+
+
+class Format(enum.IntEnum):
+    """How each parameter of a weight image is stored (WeightsBegin.Format), little-endian."""
+
+    FLOAT32 = 0
+    FLOAT16 = 1
+
+    @property
+    def dtype(self) -> str:
+        return "<f4" if self is Format.FLOAT32 else "<f2"
+
+
+class FrameError(ValueError):
+    """A received frame that cannot be used: unknown id, wrong length, failed E2E check."""
+
+
+_PROTECTED = {
+    message.frame_id
+    for message in DATABASE.messages
+    if any(signal.name == "Crc" for signal in message.signals)
+}
+_CLIPPED = {
+    message.name: {
+        signal.name: (signal.minimum, signal.maximum)
+        for signal in message.signals
+        if signal.is_float or signal.scale != 1
+    }
+    for message in DATABASE.messages
+}
+
+
+def encode(name: str, signals: dict[str, float]) -> can.Message:
+    """A classic 11-bit frame of DBC message ``name``; unnamed signals are 0, Crc is computed."""
+    message = DATABASE.get_message_by_name(name)
+    values = {signal.name: signals.get(signal.name, 0) for signal in message.signals}
+    for signal, (low, high) in _CLIPPED[name].items():
+        values[signal] = min(max(float(values[signal]), low), high)
+    data = message.encode(values)
+    if message.frame_id in _PROTECTED:
+        data = apply_profile2_crc(data, message.frame_id & 0xFF)
+    return can.Message(arbitration_id=message.frame_id, data=data, is_extended_id=False)
+
+
+def decode(frame: can.Message) -> tuple[str, dict[str, float]]:
+    """(message name, raw-choice signal values) of a received frame, or FrameError."""
+    if frame.is_extended_id or frame.is_remote_frame or frame.is_error_frame or frame.is_fd:
+        raise FrameError(f"not a classic 11-bit data frame: {frame}")
+    try:
+        message = DATABASE.get_message_by_frame_id(frame.arbitration_id)
+    except KeyError:
+        raise FrameError(f"unknown frame id 0x{frame.arbitration_id:03X}") from None
+    data = bytes(frame.data)
+    if len(data) != message.length:
+        raise FrameError(
+            f"{message.name} (0x{message.frame_id:03X}) has {len(data)} data bytes, "
+            f"expected {message.length}"
+        )
+    if message.frame_id in _PROTECTED and not check_profile2_crc(data, message.frame_id & 0xFF):
+        raise FrameError(
+            f"{message.name} (0x{message.frame_id:03X}) fails its E2E CRC: {data.hex()}"
+        )
+    return message.name, message.decode(data, decode_choices=False)
+
+
+class Cycle:
+    """When a cyclic frame is due: every cycle time of the DBC, keeping the cadence."""
+
+    def __init__(self, name: str):
+        self.period_s = DATABASE.get_message_by_name(name).cycle_time / 1000
+        self._next_s: float | None = None
+
+    def due(self, now_s: float) -> bool:
+        """True at most once per period (at once the first time); a late call restarts it."""
+        next_s = self._next_s
+        if next_s is not None and now_s < next_s - 1e-9:
+            return False
+        on_time = next_s is not None and now_s < next_s + self.period_s
+        self._next_s = (next_s if on_time else now_s) + self.period_s
+        return True
+
+
+def unwrap(raw: int, reference: int, modulo: int) -> int:
+    """The integer ≡ ``raw`` (mod ``modulo``) nearest to ``reference``: a counter's true value."""
+    return reference + (raw - reference + modulo // 2) % modulo - modulo // 2
+
+
+def next_version(version: int) -> int:
+    """The weight-set version after ``version``: 1..65535 cyclically, 0 is never used."""
+    return version % (VERSION_MODULO - 1) + 1
