@@ -7,6 +7,7 @@ by system identification) or given as a path. ``variant`` changes physical param
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import mujoco
@@ -51,7 +52,8 @@ def spec(model: str | Path, **params: float) -> mujoco.MjSpec:
     ``bob_mass_kg`` (m_rod), ``cart_mass_kg`` (m_cart), ``hinge_damping_nms`` (viscous bearing
     friction, N·m·s/rad), ``hinge_friction_nm`` (Coulomb bearing friction, N·m),
     ``servo_kp`` (speed-loop integral gain, N/m), ``servo_kv`` (speed-loop damping, N·s/m),
-    ``servo_force_limit_n`` (drive force limit, N).
+    ``servo_force_limit_n`` (drive force limit, N), ``servo_delay_s`` (latency from the speed
+    command to the drive, s: MuJoCo's actuator delay, linearly interpolated between steps).
     """
     path = find(model)
     try:
@@ -114,6 +116,16 @@ def _set_hinge_damping(model_spec: mujoco.MjSpec, damping: float) -> None:
     model_spec.joint("pole_hinge").damping[0] = damping
 
 
+def _set_servo_delay(model_spec: mujoco.MjSpec, delay_s: float) -> None:
+    """The command reaches the drive ``delay_s`` late; linear interpolation between the
+    buffered samples makes the delay act in proportion also between physics steps. MuJoCo
+    reads a delayed command from the steps before: a delay below one physics step acts as one."""
+    servo = model_spec.actuator("cart_servo")
+    servo.delay = delay_s
+    servo.nsample = math.ceil(delay_s / model_spec.option.timestep) + 2 if delay_s > 0 else 0
+    servo.interp = 1
+
+
 _SETTERS = {
     "rod_length_m": _set_rod_length,
     "bob_mass_kg": lambda s, v: setattr(s.geom("bob"), "mass", v),
@@ -123,4 +135,5 @@ _SETTERS = {
     "servo_kp": _set_servo_kp,
     "servo_kv": _set_servo_kv,
     "servo_force_limit_n": lambda s, v: setattr(s.actuator("cart_servo"), "forcerange", [-v, v]),
+    "servo_delay_s": _set_servo_delay,
 }
