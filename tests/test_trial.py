@@ -5,7 +5,7 @@ import pytest
 
 import twin
 from twin.snapshot import get_env_state, set_env_state
-from twin.trial import HOLD_S, run_trial, swing_up_time_s
+from twin.trial import HOLD_S, BringDown, run_trial, swing_up_time_s
 
 T_S = np.arange(0, 20.0 + 1e-9, 0.02)
 
@@ -56,3 +56,16 @@ def test_snapshot_restores_the_environment_bit_for_bit():
     np.testing.assert_array_equal(drive(other, 50), expected)
     with pytest.raises(ValueError, match="another model"):
         set_env_state(other, {**snapshot, "physics": snapshot["physics"][:-1]})
+
+
+def test_bring_down_fires_after_an_unbroken_upright_stretch():
+    def observation(theta_rad):
+        return {"true_state": np.array([0.0, 0.0, theta_rad, 0.0])}
+
+    bring_down = BringDown(after_s=0.1, dt_s=0.02)  # 5 steps
+    assert [bring_down(observation(0.0)) for _ in range(4)] == [False] * 4
+    assert not bring_down(observation(1.0))  # falls: the count starts afresh
+    assert [bring_down(observation(0.1)) for _ in range(5)] == [False] * 4 + [True]
+    assert bring_down.upright_steps == 0
+    never = BringDown(after_s=0.0, dt_s=0.02)
+    assert not any(never(observation(0.0)) for _ in range(10_000))

@@ -38,7 +38,7 @@ from agents.ddpg import DDPG
 from twin import training_log
 from twin.config import ControlConfig
 from twin.snapshot import get_env_state, set_env_state
-from twin.trial import UPRIGHT_RAD, run_trial, swing_up_time_s
+from twin.trial import BringDown, run_trial, swing_up_time_s
 
 LOGS_DIR = Path("logs")  # relative to where the run is started, as the README's commands do
 STEPS_PER_MINUTE = 3000  # at f_s = 50 Hz
@@ -83,7 +83,7 @@ class Trainer:
         self.eval_env = twin.make_env(config.model, config=control, time_limit_s=float("inf"))
         self.observation = self.env.reset().observation
         self.step = 0
-        self.upright_steps = 0
+        self.bring_down = BringDown(config.bring_down_after_upright_s, control.dt_s)
         self.counters = {"hard_limit_hits": 0, "bring_downs": 0}
         self.history = np.full((config.steps, len(training_log.STEP_SERIES)), np.nan, np.float32)
         self.minutes: list[dict] = []
@@ -132,20 +132,11 @@ class Trainer:
         if time_step.last():
             self.counters["hard_limit_hits"] += 1
             observation = self.env.reset().observation
-        elif self._should_bring_down(observation):
+        elif self.bring_down(observation):
             self.counters["bring_downs"] += 1
             observation = self.env.reset().observation
         self.observation = observation
         self.step += 1
-
-    def _should_bring_down(self, observation) -> bool:
-        upright = abs(observation["true_state"][2]) < UPRIGHT_RAD
-        self.upright_steps = self.upright_steps + 1 if upright else 0
-        limit_s = self.config.bring_down_after_upright_s
-        if limit_s > 0 and self.upright_steps * self.control.dt_s >= limit_s:
-            self.upright_steps = 0
-            return True
-        return False
 
     def close_minute(self, wall_s: float) -> None:
         start = (len(self.minutes)) * STEPS_PER_MINUTE
@@ -194,7 +185,7 @@ class Trainer:
         arrays |= {f"trial.{i}": training_log.trial_array(t) for i, t in enumerate(self.trials)}
         state = {
             "step": self.step,
-            "upright_steps": self.upright_steps,
+            "upright_steps": self.bring_down.upright_steps,
             "counters": self.counters,
             "minutes": self.minutes,
             "trials": [{k: v for k, v in t.items() if k != "series"} for t in self.trials],
@@ -230,7 +221,7 @@ class Trainer:
         trainer.observation = trainer.env.task.get_observation(trainer.env.physics)
         trainer.history[:] = arrays["history"]
         trainer.step = state["step"]
-        trainer.upright_steps = state["upright_steps"]
+        trainer.bring_down.upright_steps = state["upright_steps"]
         trainer.counters = state["counters"]
         trainer.minutes = state["minutes"]
         trainer.trials = [

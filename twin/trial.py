@@ -80,3 +80,21 @@ def swing_up_time_s(t_s: np.ndarray, theta_rad: np.ndarray) -> tuple[float | Non
         if lasts_s >= HOLD_S or last == len(t_s) - 1:
             return float(t_s[first]), bool(lasts_s >= HOLD_S)
     return None, False
+
+
+class BringDown:
+    """The teacher's bring-down (``twin.train``): fires once the pole has been upright without a
+    break for ``after_s`` (0: never), then counts afresh."""
+
+    def __init__(self, after_s: float, dt_s: float):
+        self.after_steps = round(after_s / dt_s) if after_s > 0 else None
+        self.upright_steps = 0
+
+    def __call__(self, observation) -> bool:
+        """Count one step; True when the pole is to be brought down to hanging rest now."""
+        upright = abs(observation["true_state"][2]) < UPRIGHT_RAD
+        self.upright_steps = self.upright_steps + 1 if upright else 0
+        if self.after_steps is not None and self.upright_steps >= self.after_steps:
+            self.upright_steps = 0
+            return True
+        return False

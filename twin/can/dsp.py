@@ -45,7 +45,7 @@ from twin.can import protocol
 from twin.can.protocol import STEP_MODULO, FrameError, Mode
 from twin.can.weights import WeightReceiver, WeightSet, WeightSetError
 from twin.config import ControlConfig
-from twin.trial import UPRIGHT_RAD
+from twin.trial import BringDown
 
 log = logging.getLogger(__name__)
 
@@ -123,7 +123,7 @@ class DSP:
         self._last_heartbeat_s: float | None = None
         self._observation = env.reset().observation
         self._restart_pending = False
-        self._upright_steps = 0
+        self._bring_down = BringDown(config.bring_down_after_upright_s, self.dt_s)
         self._heartbeat = protocol.Cycle("DspHeartbeat")
         self._heartbeat_counter = 0
         self._max_compute_s = 0.0  # since the last heartbeat
@@ -252,11 +252,7 @@ class DSP:
         if time_step.last():
             self.counters["hard_limit_hits"] += 1
             return True
-        upright = abs(time_step.observation["true_state"][2]) < UPRIGHT_RAD
-        self._upright_steps = self._upright_steps + 1 if upright else 0
-        limit_s = self.config.bring_down_after_upright_s
-        if limit_s > 0 and self._upright_steps * self.dt_s >= limit_s:
-            self._upright_steps = 0
+        if self._bring_down(time_step.observation):
             self.counters["bring_downs"] += 1
             return True
         return False
