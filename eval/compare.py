@@ -49,9 +49,8 @@ from eval.replay import (
 )
 from twin.can.protocol import Mode
 from twin.recording import log_rig_geometry, recording, send_rig_motion, send_series
-from twin.training_log import write_text_atomically
+from twin.training_log import LOGS_DIR, write_text_atomically
 
-LOGS_DIR = Path("logs")
 #: Series drawn for both runs (those a replay leaves unknown are skipped for it).
 SERIES = ("theta_rad", "x_m", "v_star_applied_m_s", "v_hat_m_s", "omega_hat_rad_s", "a")
 #: The parts ``twin.recording.log_rig_geometry`` draws, recoloured translucent for the ghost.

@@ -55,9 +55,9 @@ from twin.can.faults import Faults, FaultyBus
 from twin.can.protocol import Format
 from twin.can.weights import WeightSender
 from twin.config import ControlConfig
-from twin.training_log import write_text_atomically
+from twin.training_log import LOGS_DIR, write_text_atomically
 
-LOGS_DIR = Path("logs") / "recordings"
+RECORDINGS_DIR = LOGS_DIR / "recordings"
 FORMATS = ("blf", "asc", "log", "trc", "csv")
 #: How the synthetic rig differs from the model: factors on the model's values, and the θ
 #: encoder offset and command latency it adds.
@@ -281,7 +281,7 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--formats", nargs="+", choices=FORMATS, default=["blf", "asc", "log"])
     parser.add_argument(
-        "--out", type=Path, default=LOGS_DIR, help=f"directory (default {LOGS_DIR})"
+        "--out", type=Path, default=RECORDINGS_DIR, help=f"directory (default {RECORDINGS_DIR})"
     )
     parser.add_argument("--seed", type=int, default=0, help="sensor noise and faults")
     parser.add_argument("--nominal", action="store_true", help="the unmodified twin, no noise")

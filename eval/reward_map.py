@@ -18,7 +18,7 @@ import numpy as np
 from eval.plots import save_figure
 from twin.config import ControlConfig
 from twin.reward import reward
-from twin.train import LOGS_DIR
+from twin.training_log import LOGS_DIR
 
 
 def reward_grid(config: ControlConfig, n_theta: int = 241, n_omega: int = 201):

@@ -23,8 +23,7 @@ from eval.metrics import trial_metrics
 from eval.plots import plot_trial
 from eval.policies import make_policy
 from twin.recording import log_rig_geometry, recording, send_rig_motion, send_series
-from twin.train import LOGS_DIR
-from twin.training_log import write_text_atomically
+from twin.training_log import LOGS_DIR, write_text_atomically
 from twin.trial import Trial, run_trial
 
 SERIES = ("x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s", "a", "v_star_m_s", "reward")

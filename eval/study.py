@@ -24,9 +24,9 @@ from tqdm import tqdm
 
 from eval.plots import save_figure
 from twin import train
-from twin.training_log import write_text_atomically
+from twin.training_log import LOGS_DIR, write_text_atomically
 
-DEFAULT_OUT = train.LOGS_DIR / "study"
+DEFAULT_OUT = LOGS_DIR / "study"
 
 
 def run_agent(out: Path, model: str, seed: int, minutes: float, extra: list[str]) -> Path:

@@ -54,9 +54,8 @@ from eval.replay import (
 )
 from twin import models
 from twin.config import ControlConfig
-from twin.training_log import write_text_atomically
+from twin.training_log import LOGS_DIR, write_text_atomically
 
-LOGS_DIR = Path("logs")
 _BOUND_MARGIN = 0.1  # least distance of a start from the bounds, in typical sizes
 
 

@@ -38,9 +38,9 @@ from agents.ddpg import DDPG
 from twin import training_log
 from twin.config import ControlConfig
 from twin.snapshot import get_env_state, set_env_state
+from twin.training_log import LOGS_DIR
 from twin.trial import BringDown, run_trial, swing_up_time_s
 
-LOGS_DIR = Path("logs")  # relative to where the run is started, as the README's commands do
 STEPS_PER_MINUTE = 3000  # at f_s = 50 Hz
 
 

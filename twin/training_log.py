@@ -21,6 +21,9 @@ from twin.reward import Region
 from twin.safeguard import Safeguard, count_activations
 from twin.trial import UPRIGHT_RAD, Trial
 
+#: Where runs and tools write their outputs, relative to where they are started (as the
+#: README's commands do).
+LOGS_DIR = Path("logs")
 #: Per-step series: entity path under /train -> column of the history.
 STEP_SERIES = (
     "plant/x_m",
