@@ -2,7 +2,7 @@
 
     python -m eval.compare RECORDING --model long_rod [--mode open|closed] [--out DIR]
 
-Reads the CAN log (``eval.recording``), replays it in the model (``eval.replay``: open loop
+Reads the CAN log (``twin.can.bus_log``), replays it in the model (``twin.replay``: open loop
 with the recorded command, or closed loop with the recorded actor versions, whose weights
 must be in the log) and writes into the output directory (default
 ``logs/compare-<recording>-<model>-<time>/``):
@@ -36,9 +36,11 @@ import rerun.blueprint as rrb
 
 from agents.config import DDPGConfig
 from agents.policy import NumpyActor
-from eval.plots import save_figure
-from eval.recording import Recording, RecordingError, read_recording, read_weight_sets
-from eval.replay import (
+from twin.can.bus_log import Recording, RecordingError, read_recording, read_weight_sets
+from twin.can.protocol import Mode
+from twin.figures import save_figure
+from twin.recording import log_rig_geometry, recording, send_rig_motion, send_series
+from twin.replay import (
     Plant,
     ReplayError,
     load_plant,
@@ -47,8 +49,6 @@ from eval.replay import (
     replay_open_loop,
     wrapped_difference,
 )
-from twin.can.protocol import Mode
-from twin.recording import log_rig_geometry, recording, send_rig_motion, send_series
 from twin.training_log import LOGS_DIR, write_text_atomically
 
 #: Series drawn for both runs (those a replay leaves unknown are skipped for it).
@@ -85,18 +85,14 @@ def compare(
     """(recording, replay, plant, error) of one log replayed in ``model``; closed loop, the
     actors have ``agent``'s architecture (the DSP's)."""
     recorded = read_recording(path)
-    plant = load_plant(model, latency_s=latency_s, theta_offset_rad=theta_offset_rad)
+    overrides = {"servo_delay_s": latency_s, "theta_offset_rad": theta_offset_rad}
+    params = {name: value for name, value in overrides.items() if value is not None}
+    plant = load_plant(model, **params)
     if mode == "open":
         replayed = replay_open_loop(recorded, plant)
     elif mode == "closed":
-        delay = {} if latency_s is None else {"servo_delay_s": latency_s}
-        replayed = replay_closed_loop(
-            recorded,
-            model,
-            recorded_actors(path, recorded, agent),
-            theta_offset_rad=plant.theta_offset_rad,
-            **delay,
-        )
+        actors = recorded_actors(path, recorded, agent)
+        replayed = replay_closed_loop(recorded, model, actors, **params)
     else:
         raise ValueError(f"mode must be 'open' or 'closed', not {mode!r}")
     return recorded, replayed, plant, replay_error(recorded, replayed, window_s=window_s)

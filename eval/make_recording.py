@@ -22,7 +22,7 @@ closed-loop replay — and the DSP runs it from hanging rest once it has arrived
 
 Files: ``synthetic-<model>[-nominal]-<experiment>-seed<N>.<suffix>`` and the metadata
 ``….json`` beside them (``"synthetic": true``, the true parameters, noise, latency, what the
-DSP and the bus counted), which ``eval.recording.read_recording`` reads with the log.
+DSP and the bus counted), which ``twin.can.bus_log.read_recording`` reads with the log.
 """
 
 from __future__ import annotations
@@ -45,16 +45,16 @@ from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.dense import join_named
 from eval.policies import POLICIES_DIR
-from eval.recording import metadata_path
-from eval.replay import OffsetEncoders
 from twin import identify
 from twin.can import protocol
 from twin.can.bus import SimulatedBus
+from twin.can.bus_log import metadata_path
 from twin.can.dsp import DSP, DSPConfig
 from twin.can.faults import Faults, FaultyBus
 from twin.can.protocol import Format
 from twin.can.weights import WeightSender
 from twin.config import ControlConfig
+from twin.sensors import Encoders
 from twin.training_log import LOGS_DIR, write_text_atomically
 
 RECORDINGS_DIR = LOGS_DIR / "recordings"
@@ -94,11 +94,12 @@ class SyntheticRig:
     seed: int = 0
 
 
-class NoisyEncoders(OffsetEncoders):
-    """The rig's encoders: Gaussian noise, then the offset of θ, then quantisation."""
+class NoisyEncoders(Encoders):
+    """The rig's encoders: Gaussian noise, then the offset of θ, then quantisation (the task
+    sets the offset, the rig model's, at each reset)."""
 
     def __init__(self, control: ControlConfig, rig: SyntheticRig):
-        super().__init__(control, rig.parameters.get("theta_offset_rad", 0.0))
+        super().__init__(control.x_resolution_m, control.theta_resolution_rad)
         self.x_noise_m, self.theta_noise_rad = rig.x_noise_m, rig.theta_noise_rad
         self.random = np.random.default_rng(rig.seed)
 

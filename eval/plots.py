@@ -1,25 +1,14 @@
-"""Figures written as PNG (atomically), for people who would rather look than read.
-
-Viewer-free: without a display, matplotlib draws with its Agg backend.
-"""
+"""Figures of trials, for people who would rather look than read (PNG, ``twin.figures``)."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 
+from twin.figures import save_figure
 from twin.safeguard import Safeguard
 from twin.trial import UPRIGHT_RAD, Trial
-
-
-def save_figure(fig, path: Path) -> None:
-    """Write ``fig`` to ``path`` through a temporary file, then close it."""
-    partial = path.with_name(f".{path.stem}.partial{path.suffix}")
-    fig.savefig(partial, dpi=120)
-    plt.close(fig)
-    os.replace(partial, path)
 
 
 def plot_trial(trial: Trial, path: Path, title: str, swing_up_time_s: float | None) -> None:

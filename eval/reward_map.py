@@ -15,8 +15,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from eval.plots import save_figure
 from twin.config import ControlConfig
+from twin.figures import save_figure
 from twin.reward import reward
 from twin.training_log import LOGS_DIR
 

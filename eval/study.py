@@ -22,8 +22,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from tqdm import tqdm
 
-from eval.plots import save_figure
 from twin import train
+from twin.figures import save_figure
 from twin.training_log import LOGS_DIR, write_text_atomically
 
 DEFAULT_OUT = LOGS_DIR / "study"

@@ -8,8 +8,8 @@ from rerun.chunk import RrdReader
 
 from eval import compare
 from eval.make_recording import SyntheticRig, make_recording, true_parameters
-from eval.recording import RecordingError
 from twin import identify
+from twin.can.bus_log import RecordingError
 
 EXCITATION = identify.Excitation(pulse_pause_s=1.5, chirp_s=4.0, decay_s=3.0)
 

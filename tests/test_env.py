@@ -47,6 +47,34 @@ def test_reset_is_hanging_rest_and_features_are_the_reports_vector():
     assert f[7] == pytest.approx((0.05 - x) / 0.4, abs=1e-3)
 
 
+def test_the_models_theta_encoder_offset_is_what_the_task_measures():
+    offset_rad = 0.05
+    env = twin.make_env("long_rod", model_params={"theta_offset_rad": offset_rad})
+    first = env.reset()
+    theta_true = env.physics.pole_angle_rad()
+    assert env.task.theta_measured_rad == pytest.approx(
+        math.remainder(theta_true + offset_rad, 2 * math.pi), abs=2e-3
+    )
+    cos_theta, sin_theta = first.observation["features"][2:4]
+    assert math.atan2(sin_theta, cos_theta) == pytest.approx(
+        math.remainder(math.pi + offset_rad, 2 * math.pi), abs=2e-3
+    )
+    plain = twin.make_env("long_rod")
+    plain.reset()
+    assert plain.task.theta_measured_rad == pytest.approx(math.pi, abs=2e-3)
+
+
+def test_set_state_starts_the_servo_in_steady_state():
+    physics = twin.make_physics("long_rod", servo_delay_s=0.01)
+    physics.set_state(0.0, math.pi, v_m_s=0.3)
+    physics.forward()
+    for _ in range(20):
+        physics.step()
+    # No start-up transient: the cart keeps moving at v* = v (the pole's pull aside).
+    assert physics.cart_velocity_m_s() == pytest.approx(0.3, abs=0.01)
+    assert physics.cart_position_m() == pytest.approx(0.3 * 20 * physics.timestep(), abs=5e-4)
+
+
 def test_previous_command_is_the_applied_one_and_region_c_uses_the_agents():
     env = twin.make_env("long_rod")
     env.reset()

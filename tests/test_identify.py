@@ -15,9 +15,9 @@ import pytest
 
 import twin
 from eval.make_recording import SyntheticRig, make_recording, true_parameters
-from eval.recording import read_recording
-from eval.replay import load_plant, replay_error, replay_open_loop
 from twin import identify, models
+from twin.can.bus_log import read_recording
+from twin.replay import load_plant, replay_error, replay_open_loop
 
 SHORT = identify.Excitation(pulse_pause_s=1.5, chirp_s=6.0, decay_s=4.0)
 FULL_TOLERANCES = {
@@ -88,6 +88,8 @@ def test_the_fitted_model_loads_trains_and_keeps_every_value(tmp_path):
     assert load_plant(path).theta_offset_rad == pytest.approx(values["theta_offset_rad"])
     env = twin.make_env(path)
     env.reset()
+    # Training in the fitted model sees the rig's θ offset.
+    assert env.task.encoders.theta_offset_rad == pytest.approx(values["theta_offset_rad"])
     assert env.step([0.5]).observation["true_state"].shape == (4,)
     assert models.load(path).actuator_delay[0] == pytest.approx(values["servo_delay_s"])
 

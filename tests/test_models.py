@@ -86,6 +86,19 @@ def test_variant_changes_physical_parameters():
         models.variant("long_rod", bob_mass_kg=float("nan"))
 
 
+def test_theta_offset_is_a_signed_custom_numeric(tmp_path):
+    assert models.theta_offset_rad(models.load("long_rod")) == 0.0
+    assert models.theta_offset_rad(models.variant("long_rod", theta_offset_rad=-0.02)) == -0.02
+    offset_model = tmp_path / "offset.xml"
+    offset_model.write_text(models.spec("long_rod", theta_offset_rad=0.01).to_xml())
+    assert models.theta_offset_rad(models.load(offset_model)) == pytest.approx(0.01)
+    replaced = models.variant(offset_model, theta_offset_rad=0.03)
+    assert replaced.nnumeric == 1
+    assert models.theta_offset_rad(replaced) == pytest.approx(0.03)
+    with pytest.raises(ValueError, match="theta_offset_rad must be a finite number"):
+        models.variant("long_rod", theta_offset_rad=float("inf"))
+
+
 def _step_response(model):
     data = mujoco.MjData(model)
     data.qpos[1] = math.pi

@@ -8,15 +8,16 @@ import numpy as np
 import pytest
 from cantools.autosar.end_to_end import apply_profile2_crc, check_profile2_crc
 
+from eval import recording as recording_cli
 from eval.make_recording import SyntheticRig, make_recording, true_parameters
-from eval.recording import (
+from twin.can import protocol
+from twin.can.bus_log import (
     Recording,
     RecordingError,
     _crc_ok,
     metadata_path,
     read_recording,
 )
-from twin.can import protocol
 
 FORMATS = ("blf", "asc", "log", "trc", "csv")
 SECONDS = 6.0
@@ -290,3 +291,33 @@ def test_frames_lost_on_the_bus_show_as_missing_steps(tmp_path):
     assert recording.info.counter_jumps == np.count_nonzero(recording.gap) > 0
     np.testing.assert_array_equal(recording.step, np.arange(200))
     assert np.isnan(recording.x_m[recording.missing]).all()
+
+
+def test_the_cli_summarises_exports_and_plots_a_recording(logs, tmp_path, capsys):
+    blf = logs[0]["blf"]
+    found = recording_cli.main(
+        [str(blf), "--csv", str(tmp_path / "run.csv"), "--png", str(tmp_path / "run.png")]
+    )
+    read = read_recording(blf)
+    assert found["rows"] == len(read) and found["synthetic"] is True
+    modes, counts = np.unique(read.mode[read.mode >= 0], return_counts=True)
+    assert found["steps_by_mode"] == {
+        protocol.Mode(m).name.lower(): int(n) for m, n in zip(modes, counts, strict=True)
+    }
+    assert found["steps_by_mode"]  # the identification run has modes to count
+    assert "duration_s" in capsys.readouterr().out
+    table = np.genfromtxt(tmp_path / "run.csv", delimiter=",", names=True)
+    assert table.dtype.names == recording_cli.CSV_COLUMNS
+    np.testing.assert_array_equal(table["step"], read.step)
+    np.testing.assert_allclose(table["theta_rad"], read.theta_rad, rtol=1e-8, equal_nan=True)
+    assert (tmp_path / "run.png").stat().st_size > 10_000
+
+
+def test_the_cli_names_a_bad_file(tmp_path, capsys):
+    empty = tmp_path / "empty.blf"
+    for path, said in ((tmp_path / "absent.blf", "no such file"), (empty, "empty.blf")):
+        if path is empty:
+            write([], empty)
+        with pytest.raises(SystemExit) as stop:
+            recording_cli.main([str(path)])
+        assert stop.value.code == 2 and said in capsys.readouterr().err

@@ -7,8 +7,10 @@ import pytest
 
 from eval.compare import recorded_actors
 from eval.make_recording import SyntheticRig, make_recording, true_parameters
-from eval.recording import Recording, RecordingInfo, read_recording
-from eval.replay import (
+from twin import identify
+from twin.can.bus_log import Recording, RecordingInfo, read_recording
+from twin.can.protocol import Mode
+from twin.replay import (
     energy_decay_rate_1_s,
     load_plant,
     replay_closed_loop,
@@ -16,8 +18,6 @@ from eval.replay import (
     replay_open_loop,
     wrapped_difference,
 )
-from twin import identify
-from twin.can.protocol import Mode
 
 EXCITATION = identify.Excitation(pulse_pause_s=1.5, chirp_s=6.0, decay_s=4.0)
 SECONDS = len(EXCITATION.commands(0.02)) * 0.02
@@ -89,7 +89,7 @@ def test_offset_and_latency_act_as_said(unmodified):
         error = wrapped_difference(replayed.theta_rad, at_rest.theta_rad)
         assert np.abs(error).max() == pytest.approx(2 * swing_rad, abs=0.01)
     base = replay_open_loop(unmodified, load_plant("long_rod"))
-    delayed = replay_open_loop(unmodified, load_plant("long_rod", latency_s=0.02))
+    delayed = replay_open_loop(unmodified, load_plant("long_rod", servo_delay_s=0.02))
     np.testing.assert_allclose(delayed.x_m[1:], base.x_m[:-1], atol=1e-9)  # one step late
 
 

@@ -2,7 +2,7 @@
 
     python -m twin.identify RECORDING... --model long_rod --out NAME
 
-Least squares (scipy) on the open-loop replay error (``eval.replay``) of one or more
+Least squares (scipy) on the open-loop replay error (``twin.replay``) of one or more
 recordings: θ errors in units of ``theta_weight_rad`` and x errors in units of ``x_weight_m``
 on every measured row. The parameters (``PARAMETERS``, each with bounds) are the viscous and
 Coulomb bearing friction, the speed loop's time constant τ = kv/kp (kp and kv scaled together
@@ -15,10 +15,10 @@ best. The uncertainty is the standard error from the Jacobian at the optimum,
 σ² = diag((JᵀJ)⁻¹)·Σr²/(m − n): a lower bound, since replay errors are correlated in time.
 
 Writes the fitted model ``models/NAME.xml`` (a standalone MJCF through MjSpec; the θ offset
-as its custom numeric ``theta_offset_rad``, which ``eval.compare`` applies), and into the
-report directory ``identify.json`` (values, uncertainties, correlations, every start, the
-replay error of each recording before and after, and the true values where a synthetic
-recording names them) and ``identify.png``.
+as its custom numeric ``theta_offset_rad``, which the task's encoders apply, so that training
+in the fitted model sees the rig's offset), and into the report directory ``identify.json``
+(values, uncertainties, correlations, every start, the replay error of each recording before
+and after, and the true values where a synthetic recording names them) and ``identify.png``.
 
 Replaying an upright balancing phase open loop diverges: identify from swinging or hanging
 runs, e.g. ``Excitation`` (speed pulses and a chirp with the pole hanging, then a free
@@ -41,19 +41,17 @@ import matplotlib.pyplot as plt
 import numpy as np
 from scipy import optimize
 
-from eval.plots import save_figure
-from eval.recording import Recording, read_recording
-from eval.replay import (
-    THETA_OFFSET_NUMERIC,
+from twin import models
+from twin.can.bus_log import Recording, read_recording
+from twin.config import ControlConfig
+from twin.figures import save_figure
+from twin.replay import (
     Plant,
     load_plant,
-    model_theta_offset_rad,
     replay_error,
     replay_open_loop,
     wrapped_difference,
 )
-from twin import models
-from twin.config import ControlConfig
 from twin.training_log import LOGS_DIR, write_text_atomically
 
 _BOUND_MARGIN = 0.1  # least distance of a start from the bounds, in typical sizes
@@ -136,17 +134,15 @@ def nominal_values(model: str | Path) -> dict[str, float]:
         "servo_time_constant_s": float(kv / kp),
         "servo_force_limit_n": float(compiled.actuator_forcerange[servo, 1]),
         "rod_length_m": float(compiled.geom("bob").pos[2]),
-        "theta_offset_rad": model_theta_offset_rad(compiled),
+        "theta_offset_rad": models.theta_offset_rad(compiled),
         "servo_delay_s": float(compiled.actuator_delay[servo]),
     }
 
 
 def model_params(model: str | Path, values: dict[str, float]) -> dict[str, float]:
-    """``twin.models.variant`` parameters for identified values (all but the θ offset): τ
-    scales the model's kp by (τ₀/τ)² and kv by τ₀/τ, keeping the loop's damping ratio."""
-    params = {
-        k: v for k, v in values.items() if k not in ("servo_time_constant_s", "theta_offset_rad")
-    }
+    """``twin.models.variant`` parameters for identified values: τ scales the model's kp by
+    (τ₀/τ)² and kv by τ₀/τ, keeping the loop's damping ratio; the others are the same."""
+    params = {k: v for k, v in values.items() if k != "servo_time_constant_s"}
     if "servo_time_constant_s" in values:
         kp, kv = _servo_gains_of(model)
         ratio = (kv / kp) / values["servo_time_constant_s"]
@@ -170,9 +166,7 @@ def _servo_gains(path: Path, mtime_ns: int) -> tuple[float, float]:
 
 def plant_for(model: str | Path, values: dict[str, float]) -> Plant:
     """The plant with identified values (the others the model's)."""
-    return load_plant(
-        model, theta_offset_rad=values.get("theta_offset_rad"), **model_params(model, values)
-    )
+    return load_plant(model, **model_params(model, values))
 
 
 @dataclass(frozen=True)
@@ -364,13 +358,10 @@ def write_model(
     model: str | Path, values: dict[str, float], out: Path, sources: Sequence[str]
 ) -> Path:
     """The fitted model as a standalone MJCF at ``out`` (through MjSpec), loadable by
-    ``twin.models.load``: the physical values in the MJCF, the θ offset as a custom numeric,
-    where it came from as a custom text."""
+    ``twin.models.load``: the fitted values (the θ offset as the model's custom numeric, see
+    ``twin.models``), where they came from as a custom text."""
     model_spec = models.spec(model, **model_params(model, values))
     model_spec.modelname = out.stem
-    offset = model_spec.numeric(THETA_OFFSET_NUMERIC) or model_spec.add_numeric()
-    offset.name, offset.size = THETA_OFFSET_NUMERIC, 1
-    offset.data = [values.get("theta_offset_rad", 0.0)]
     note = model_spec.text("identification") or model_spec.add_text()
     note.name = "identification"
     note.data = (

@@ -13,6 +13,9 @@ from pathlib import Path
 import mujoco
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+#: The model's custom numeric holding the θ encoder's offset [rad]: the encoder reads
+#: θ_true + offset. Not a physical property MuJoCo knows; the task's encoders apply it.
+THETA_OFFSET_NUMERIC = "theta_offset_rad"
 #: Files in ``models/`` that are parts of a model, not models.
 _INCLUDED_FILES = {"co3620_rig"}
 #: Names every rig model must define; the task and the estimators rely on them.
@@ -53,7 +56,8 @@ def spec(model: str | Path, **params: float) -> mujoco.MjSpec:
     friction, N·m·s/rad), ``hinge_friction_nm`` (Coulomb bearing friction, N·m),
     ``servo_kp`` (speed-loop integral gain, N/m), ``servo_kv`` (speed-loop damping, N·s/m),
     ``servo_force_limit_n`` (drive force limit, N), ``servo_delay_s`` (latency from the speed
-    command to the drive, s: MuJoCo's actuator delay, linearly interpolated between steps).
+    command to the drive, s: MuJoCo's actuator delay, linearly interpolated between steps),
+    ``theta_offset_rad`` (the θ encoder's offset, rad, of either sign: a custom numeric).
     """
     path = find(model)
     try:
@@ -67,8 +71,10 @@ def spec(model: str | Path, **params: float) -> mujoco.MjSpec:
             f"unknown model parameter(s) {sorted(unknown)}; allowed: {', '.join(_SETTERS)}"
         )
     for name, value in params.items():
-        if not value >= 0.0:
-            raise ValueError(f"model parameter {name} must be a number >= 0, got {value!r}")
+        signed = name in _SIGNED_PARAMS
+        if not (math.isfinite(value) if signed else value >= 0.0):
+            allowed = "a finite number" if signed else "a number >= 0"
+            raise ValueError(f"model parameter {name} must be {allowed}, got {value!r}")
         _SETTERS[name](model_spec, float(value))
     return model_spec
 
@@ -81,6 +87,12 @@ def variant(model: str | Path, **params: float) -> mujoco.MjModel:
 def load(model: str | Path) -> mujoco.MjModel:
     """The compiled model, by name or path."""
     return variant(model)
+
+
+def theta_offset_rad(model: mujoco.MjModel) -> float:
+    """The θ encoder offset a compiled model records (``THETA_OFFSET_NUMERIC``), or 0."""
+    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, THETA_OFFSET_NUMERIC)
+    return float(model.numeric_data[model.numeric_adr[index]]) if index >= 0 else 0.0
 
 
 def _compile(model_spec: mujoco.MjSpec) -> mujoco.MjModel:
@@ -126,6 +138,11 @@ def _set_servo_delay(model_spec: mujoco.MjSpec, delay_s: float) -> None:
     servo.interp = 1
 
 
+def _set_theta_offset(model_spec: mujoco.MjSpec, offset_rad: float) -> None:
+    numeric = model_spec.numeric(THETA_OFFSET_NUMERIC) or model_spec.add_numeric()
+    numeric.name, numeric.size, numeric.data = THETA_OFFSET_NUMERIC, 1, [offset_rad]
+
+
 _SETTERS = {
     "rod_length_m": _set_rod_length,
     "bob_mass_kg": lambda s, v: setattr(s.geom("bob"), "mass", v),
@@ -136,4 +153,6 @@ _SETTERS = {
     "servo_kv": _set_servo_kv,
     "servo_force_limit_n": lambda s, v: setattr(s.actuator("cart_servo"), "forcerange", [-v, v]),
     "servo_delay_s": _set_servo_delay,
+    "theta_offset_rad": _set_theta_offset,
 }
+_SIGNED_PARAMS = {"theta_offset_rad"}

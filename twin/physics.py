@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from dm_control import mujoco
+from mujoco import mj_initCtrlHistory
+
+from twin import models
 
 
 class RigPhysics(mujoco.Physics):
@@ -24,6 +28,9 @@ class RigPhysics(mujoco.Physics):
         servo = model.name2id("cart_servo", "actuator")
         self._servo = servo
         self._servo_act_adr = model.actuator_actadr[servo]
+        self._servo_lead_s = -model.actuator_biasprm[servo, 2] / model.actuator_gainprm[servo, 0]
+        self._servo_history = int(model.actuator_history[servo, 0])
+        self._theta_offset_rad = models.theta_offset_rad(model.ptr)
 
     def cart_position_m(self) -> float:
         return float(self.data.qpos[self._x_adr])
@@ -38,13 +45,22 @@ class RigPhysics(mujoco.Physics):
     def pole_angular_velocity_rad_s(self) -> float:
         return float(self.data.qvel[self._omega_adr])
 
+    def theta_encoder_offset_rad(self) -> float:
+        """How far this rig's angle encoder is mounted off: it reads θ + offset (the model's)."""
+        return self._theta_offset_rad
+
     def set_state(self, x_m: float, theta_rad: float, v_m_s: float = 0.0, omega_rad_s: float = 0.0):
-        """Place cart and pole; the servo's position reference starts at the cart."""
+        """Place cart and pole, moving at (v, ω), with the speed servo in steady state at v: its
+        position reference leads x by (kv/kp)·v, and its command (and delay line) hold v."""
         self.data.qpos[self._x_adr] = x_m
         self.data.qpos[self._theta_adr] = theta_rad
         self.data.qvel[self._v_adr] = v_m_s
         self.data.qvel[self._omega_adr] = omega_rad_s
-        self.data.act[self._servo_act_adr] = x_m
+        self.data.act[self._servo_act_adr] = x_m + self._servo_lead_s * v_m_s
+        self.set_speed_command(v_m_s)
+        if self._servo_history:
+            samples = np.full((self._servo_history, 1), v_m_s)
+            mj_initCtrlHistory(self.model.ptr, self.data.ptr, self._servo, None, samples)
 
     def set_speed_command(self, v_star_m_s: float) -> None:
         """The servo's speed reference v* [m/s]; the servo clips it at its ctrlrange (±v_max)."""

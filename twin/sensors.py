@@ -16,15 +16,19 @@ def quantise(value: float, resolution: float) -> float:
 
 
 class Encoders:
-    """Position and angle encoders with configurable resolution."""
+    """Position and angle encoders with configurable resolution; the angle encoder may be
+    mounted ``theta_offset_rad`` off (a rig's model says how far: ``models.theta_offset_rad``)."""
 
-    def __init__(self, x_resolution_m: float, theta_resolution_rad: float):
+    def __init__(
+        self, x_resolution_m: float, theta_resolution_rad: float, theta_offset_rad: float = 0.0
+    ):
         self.x_resolution_m = x_resolution_m
         self.theta_resolution_rad = theta_resolution_rad
+        self.theta_offset_rad = theta_offset_rad
 
     def measure(self, x_m: float, theta_rad: float) -> tuple[float, float]:
-        """Measured (x, θ) for the true state; θ is quantised, then wrapped to [-π, π]."""
+        """Measured (x, θ) for the true state: θ + offset, quantised, then wrapped to [-π, π]."""
         return (
             quantise(x_m, self.x_resolution_m),
-            wrap_angle(quantise(theta_rad, self.theta_resolution_rad)),
+            wrap_angle(quantise(theta_rad + self.theta_offset_rad, self.theta_resolution_rad)),
         )

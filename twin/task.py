@@ -91,6 +91,7 @@ class SwingUp(base.Task):
             theta_rad += self.random.uniform(-0.1, 0.1)
         physics.set_state(x_m, theta_rad)
         physics.set_speed_command(0.0)
+        self.encoders.theta_offset_rad = physics.theta_encoder_offset_rad()
         self.safeguards.reset()
         self.x_measured_m, self.theta_measured_rad = self.encoders.measure(x_m, theta_rad)
         self.v_pll.reset(self.x_measured_m)

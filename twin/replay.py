@@ -24,52 +24,37 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from dm_control.mujoco import wrapper
 from scipy import signal
 
 import twin
-from eval.recording import Recording, RecordingInfo
 from twin import models
+from twin.can.bus_log import Recording, RecordingInfo
 from twin.can.protocol import Mode
 from twin.config import ControlConfig
-from twin.sensors import Encoders
+from twin.physics import RigPhysics
 from twin.trial import Policy
 
-#: Name of the model's custom numeric that holds the θ encoder offset (written by twin.identify).
-THETA_OFFSET_NUMERIC = "theta_offset_rad"
 #: The longest phase lag looked for: half the long rod's swing period.
 MAX_LAG_S = 0.5
 
 
 @dataclass(frozen=True)
 class Plant:
-    """A compiled model to replay in, and what its MJCF does not describe: θ = θ_true + offset."""
+    """A compiled model to replay in; its θ encoder reads θ_true + the model's offset."""
 
     model: mujoco.MjModel
     name: str
-    theta_offset_rad: float = 0.0
+
+    @property
+    def theta_offset_rad(self) -> float:
+        return models.theta_offset_rad(self.model)
 
 
-def load_plant(
-    model: str | Path,
-    *,
-    latency_s: float | None = None,
-    theta_offset_rad: float | None = None,
-    **model_params: float,
-) -> Plant:
-    """The plant of a model by name or path, its parameters changed if given. The latency (the
-    servo delay) and the θ offset are the model's own unless given (a fitted model has both)."""
-    if latency_s is not None:
-        model_params["servo_delay_s"] = latency_s
-    compiled = models.variant(model, **model_params)
-    if theta_offset_rad is None:
-        theta_offset_rad = model_theta_offset_rad(compiled)
-    return Plant(compiled, Path(model).stem, float(theta_offset_rad))
-
-
-def model_theta_offset_rad(model: mujoco.MjModel) -> float:
-    """The θ encoder offset a model records in its custom numeric, or 0."""
-    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, THETA_OFFSET_NUMERIC)
-    return float(model.numeric_data[model.numeric_adr[index]]) if index >= 0 else 0.0
+def load_plant(model: str | Path, **model_params: float) -> Plant:
+    """The plant of a model by name or path, its parameters (``twin.models.spec``: also the
+    latency ``servo_delay_s`` and the ``theta_offset_rad``) changed if given."""
+    return Plant(models.variant(model, **model_params), Path(model).stem)
 
 
 def replay_open_loop(
@@ -81,20 +66,19 @@ def replay_open_loop(
     ``initial_state`` estimates, with the servo in steady state. A command the log lacks (a
     missing step) is held from the step before.
     """
-    model, data = plant.model, mujoco.MjData(plant.model)
+    physics = RigPhysics.from_model(wrapper.MjModel(plant.model))
+    model, data = physics.model.ptr, physics.data.ptr
     substeps = _substeps(model, control)
-    joints = _addresses(model)
     x_m = np.full(len(recording), np.nan)
     theta_rad = np.full(len(recording), np.nan)
     command = _held(recording.v_star_applied_m_s, recording.start)
     for begin, end in _stretches(recording):
         x0, theta0, v0, omega0 = initial_state(recording, begin)
-        _place(model, data, joints, x0, theta0 - plant.theta_offset_rad, v0, omega0)
+        _place(physics, x0, theta0 - plant.theta_offset_rad, v0, omega0)
         for k in range(begin, end):
-            x_m[k] = data.qpos[joints.x]
-            theta_rad[k] = data.qpos[joints.theta]
+            x_m[k], theta_rad[k] = physics.cart_position_m(), physics.pole_angle_rad()
             if k + 1 < end:
-                data.ctrl[joints.servo] = command[k] if math.isfinite(command[k]) else v0
+                physics.set_speed_command(command[k] if math.isfinite(command[k]) else v0)
                 mujoco.mj_step(model, data, nstep=substeps)
     measured = wrapped_difference(theta_rad, -plant.theta_offset_rad)
     info = RecordingInfo(
@@ -112,24 +96,11 @@ def replay_open_loop(
     )
 
 
-class OffsetEncoders(Encoders):
-    """The twin's encoders with the rig's θ offset: they read θ_true + offset, quantised."""
-
-    def __init__(self, control: ControlConfig, theta_offset_rad: float):
-        super().__init__(control.x_resolution_m, control.theta_resolution_rad)
-        self.theta_offset_rad = theta_offset_rad
-
-    def measure(self, x_m: float, theta_rad: float) -> tuple[float, float]:
-        return super().measure(x_m, theta_rad + self.theta_offset_rad)
-
-
 def replay_closed_loop(
     recording: Recording,
     model: str | Path,
     actors: Mapping[int, Policy],
     control: ControlConfig = ControlConfig(),
-    *,
-    theta_offset_rad: float = 0.0,
     **model_params: float,
 ) -> Recording:
     """The recorded actor versions acting on the twin's own observations, from each recorded
@@ -137,7 +108,6 @@ def replay_closed_loop(
     no policy, command 0 (as the DSP without an actor). A stretch ends at the hard limit."""
     env = twin.make_env(model, config=control, time_limit_s=float("inf"), model_params=model_params)
     task, physics = env.task, env.physics
-    task.encoders = OffsetEncoders(control, theta_offset_rad)
     columns = {
         name: np.full(len(recording), np.nan)
         for name in ("x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s", "a", "v_star_applied_m_s")
@@ -327,43 +297,11 @@ def energy_decay_rate_1_s(
     return float(-slope)
 
 
-@dataclass(frozen=True)
-class _Addresses:
-    x: int
-    theta: int
-    v: int
-    omega: int
-    servo: int
-    servo_act: int
-
-
-def _addresses(model: mujoco.MjModel) -> _Addresses:
-    cart, pole = model.joint("cart_slide"), model.joint("pole_hinge")
-    servo = model.actuator("cart_servo")
-    return _Addresses(
-        int(cart.qposadr[0]),
-        int(pole.qposadr[0]),
-        int(cart.dofadr[0]),
-        int(pole.dofadr[0]),
-        int(servo.id),
-        int(model.actuator_actadr[servo.id]),
-    )
-
-
-def _place(model, data, joints: _Addresses, x_m, theta_rad, v_m_s, omega_rad_s) -> None:
-    """The state (x, θ, v, ω) with the speed servo in steady state at v: its position
-    reference leads x by kv·v/kp, and its delay line holds the command v."""
-    mujoco.mj_resetData(model, data)
-    data.qpos[joints.x], data.qpos[joints.theta] = x_m, theta_rad
-    data.qvel[joints.v], data.qvel[joints.omega] = v_m_s, omega_rad_s
-    kp = model.actuator_gainprm[joints.servo, 0]
-    kv = -model.actuator_biasprm[joints.servo, 2]
-    data.act[joints.servo_act] = x_m + kv * v_m_s / kp
-    data.ctrl[joints.servo] = v_m_s
-    nsample = model.actuator_history[joints.servo, 0]
-    if nsample > 0:
-        mujoco.mj_initCtrlHistory(model, data, joints.servo, None, np.full((nsample, 1), v_m_s))
-    mujoco.mj_forward(model, data)
+def _place(physics: RigPhysics, x_m, theta_rad, v_m_s, omega_rad_s) -> None:
+    """The plant reset to the state (x, θ, v, ω), its servo in steady state at v."""
+    physics.reset()
+    physics.set_state(x_m, theta_rad, v_m_s, omega_rad_s)
+    physics.forward()
 
 
 def _place_task(task, physics, recording: Recording, k: int) -> None:
@@ -371,9 +309,7 @@ def _place_task(task, physics, recording: Recording, k: int) -> None:
     replay); the task as the DSP was, with the recorded measurement, its PLLs locked onto the
     recorded estimates, the previous applied command and x_ref, the safeguards released."""
     x_m, theta_rad, v_m_s, omega_rad_s = initial_state(recording, k)
-    model, data = physics.model.ptr, physics.data.ptr
-    theta_rad -= task.encoders.theta_offset_rad
-    _place(model, data, _addresses(model), x_m, theta_rad, v_m_s, omega_rad_s)
+    _place(physics, x_m, theta_rad - task.encoders.theta_offset_rad, v_m_s, omega_rad_s)
     task.x_ref_m = float(np.nan_to_num(recording.x_ref_m[k]))
     task.x_measured_m, task.theta_measured_rad = recording.x_m[k], recording.theta_rad[k]
     for pll, measured, speed in (

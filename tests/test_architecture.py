@@ -1,0 +1,41 @@
+"""The project's data flow: model → physics → task → environment → agent; eval reads them.
+
+No module of ``twin`` imports ``eval``; ``agents`` imports neither ``twin``, ``eval`` nor
+MuJoCo (agents are independent of the simulator).
+"""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+FORBIDDEN = {"twin": {"eval"}, "agents": {"twin", "eval", "mujoco", "dm_control"}}
+
+
+def imported_packages(path: Path) -> set[str]:
+    """The top-level packages a module imports (absolute imports, anywhere in the file)."""
+    packages = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            packages |= {alias.name.partition(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            packages.add(node.module.partition(".")[0])
+    return packages
+
+
+@pytest.mark.parametrize("package", sorted(FORBIDDEN))
+def test_imports_flow_one_way(package):
+    modules = sorted((ROOT / package).rglob("*.py"))
+    assert modules
+    wrong = {
+        str(path.relative_to(ROOT)): sorted(imported_packages(path) & FORBIDDEN[package])
+        for path in modules
+    }
+    assert {path: names for path, names in wrong.items() if names} == {}
+
+
+def test_the_check_sees_imports(tmp_path):
+    module = tmp_path / "m.py"
+    module.write_text("import os\nfrom eval.replay import x\ndef f():\n    import mujoco.viewer\n")
+    assert imported_packages(module) == {"os", "eval", "mujoco"}
