@@ -1,20 +1,24 @@
-"""A `--link can` run: its outputs, and its bus.blf read back and decoded with the DBC."""
+"""A `--link can` run: its outputs, the /can series in train.rrd, bus.json, and its bus.blf
+read back and decoded with the DBC."""
 
 import json
 import subprocess
 import sys
 
 import can
+import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
 from twin import train
 from twin.can import protocol
+from twin.can.bus_log import read_recording
 from twin.can.link import TICK_SERIES
 
 SHORT = ["--model", "short_rod", "--seed", "2", "--minutes", "0.05", "--eval-every", "0.05"]
 SHORT += ["--eval-seconds", "1", "--no-progress", "--link", "can"]
 SHORT += ["--agent", "actor_hidden=[16,16]", "--agent", "critic_hidden=[32,32]"]
+SHORT += ["--ecd", "weight_period_s=1", "--dsp", "on_heartbeat_loss=stop"]
 
 
 @pytest.fixture(scope="module")
@@ -26,10 +30,12 @@ def run_dir(tmp_path_factory):
 
 def test_a_can_run_writes_the_trainer_outputs_and_the_bus(run_dir):
     names = ("config.json", "metrics.jsonl", "train.rrd", "actor.safetensors", "agent.safetensors")
-    for name in (*names, "bus.blf", "bus.rrd"):
+    for name in (*names, "bus.blf", "bus.json"):
         assert (run_dir / name).is_file(), name
-    assert not list(run_dir.glob(".*partial*")) and not (run_dir / "checkpoints").exists()
-    assert json.loads((run_dir / "config.json").read_text())["link"]["ecd"]["float16"] is False
+    assert sorted(p.name for p in run_dir.iterdir()) == sorted((*names, "bus.blf", "bus.json"))
+    link = json.loads((run_dir / "config.json").read_text())["link"]
+    assert link["ecd"]["float16"] is False and link["ecd"]["weight_period_s"] == 1.0
+    assert link["dsp"]["on_heartbeat_loss"] == "stop" and link["dsp"]["noise_seed"] == 2
     (line,) = [json.loads(t) for t in (run_dir / "metrics.jsonl").read_text().splitlines()]
     bus = line["bus"]
     assert line["steps"] == 150 and 0.03 < bus["load"] < 1 and bus["actor_version"] >= 1
@@ -37,15 +43,48 @@ def test_a_can_run_writes_the_trainer_outputs_and_the_bus(run_dir):
     assert bus["dropped_frames"] == 0 and bus["lost_transitions"] == 0
 
 
-def test_the_bus_recording_holds_its_series(run_dir):
-    rows = {}
-    for chunk in RrdReader(run_dir / "bus.rrd").stream():
-        if not chunk.is_static and "Scalars:scalars" in chunk.to_record_batch().schema.names:
+def test_the_run_recording_holds_the_bus_series_beside_the_training_steps(run_dir):
+    rows, times_s = {}, {}
+    for chunk in RrdReader(run_dir / "train.rrd").stream():
+        batch = chunk.to_record_batch()
+        if not chunk.is_static and "sim_time" in batch.schema.names:
             rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+            sim_time = batch.column("sim_time").to_numpy() / np.timedelta64(1, "s")
+            times_s.setdefault(chunk.entity_path, []).extend(sim_time)
+    assert rows["/train/plant/theta_rad"] == 150
     ticks = rows["/can/dsp/mode"]
     assert ticks > 150
     assert all(rows[f"/can/{name}"] == ticks for name in TICK_SERIES)
     assert rows["/can/bus/load"] >= ticks // 50 and rows["/can/weights/transfer_s"] >= 1
+    # One timeline: the start-up before the first actor is negative, the deployment after the end.
+    can_s, train_s = times_s["/can/dsp/mode"], times_s["/train/plant/theta_rad"]
+    assert min(can_s) < 0 < min(train_s) and max(can_s) > max(train_s) == pytest.approx(3.0)
+
+
+def test_the_blueprint_of_the_run_recording_has_a_tab_for_the_bus(run_dir):
+    reader = RrdReader(run_dir / "train.rrd")
+    (blueprint,) = reader.blueprints()
+    found = {"ContainerBlueprint:display_name": set(), "ViewBlueprint:space_origin": set()}
+    for chunk in reader.stream(store=blueprint):
+        batch = chunk.to_record_batch()
+        for column, values in found.items():
+            if column in batch.schema.names:
+                values.update(value for (value,) in batch.column(column).to_pylist())
+    assert {"training steps", "CAN bus"} <= found["ContainerBlueprint:display_name"]
+    groups = ("bus", "weights", "dsp", "ecd", "faults")
+    assert {f"/can/{group}" for group in groups} <= found["ViewBlueprint:space_origin"]
+
+
+def test_the_bus_log_is_marked_as_simulated_beside_it(run_dir):
+    metadata = json.loads((run_dir / "bus.json").read_text())
+    assert metadata["synthetic"] is True and metadata["files"] == ["bus.blf"]
+    assert metadata["made_by"].startswith("python -m twin.train --model short_rod --seed 2")
+    assert "--link can" in metadata["made_by"]
+    assert metadata["model"] == "short_rod" and metadata["seed"] == 2
+    link = json.loads((run_dir / "config.json").read_text())["link"]
+    assert metadata["link"] == link
+    recording = read_recording(run_dir / "bus.blf")
+    assert recording.info.synthetic and recording.info.metadata == metadata
 
 
 def test_every_frame_of_the_blf_reads_back_and_decodes_with_the_dbc(run_dir):

@@ -1,5 +1,7 @@
-"""The trainer's CLI: outputs, the rerun recording, and exact resume."""
+"""The trainer's CLI: outputs, the rerun recording, exact resume, FIELD=VALUE overrides."""
 
+import argparse
+import dataclasses
 import json
 import shutil
 
@@ -8,7 +10,10 @@ import pytest
 from rerun.chunk import RrdReader
 from safetensors.numpy import load_file
 
+from agents.config import DDPGConfig
 from twin import train, training_log
+from twin.can.dsp import DSPConfig
+from twin.can.ecd import ECDConfig
 
 SHORT = ["--minutes", "0.1", "--eval-every", "0.05", "--checkpoint-every", "0.05"]
 SHORT += ["--eval-seconds", "2", "--no-progress"]
@@ -56,6 +61,7 @@ def test_the_recording_holds_the_logged_series(run_dir):
         assert rows[f"/train/{name}"] == 300, name
     assert rows["/minute/critic_loss"] == 1
     assert rows["/eval/at_0006s/theta_rad"] == 101  # 2 s trial: reset + 100 steps
+    assert not [entity for entity in rows if entity.startswith("/can")]  # the CAN trainer's
 
 
 def test_resume_continues_bit_identically(run_dir, tmp_path):
@@ -80,10 +86,87 @@ def test_resume_continues_bit_identically(run_dir, tmp_path):
     assert deterministic(resumed) == deterministic(run_dir)
 
 
-def test_bad_arguments_are_clear_errors(tmp_path):
+def test_bad_arguments_are_clear_errors(tmp_path, capsys):
     with pytest.raises(ValueError, match="unknown model 'middle_rod'"):
         train.main(["--model", "middle_rod", "--out", str(tmp_path / "x"), *SHORT])
-    with pytest.raises(SystemExit, match="unknown --agent field"):
+    with pytest.raises(SystemExit):
         train.main(["--agent", "learning_rate=1", "--out", str(tmp_path / "y"), *SHORT])
+    error = capsys.readouterr().err
+    assert "argument --agent: unknown DDPGConfig field 'learning_rate'; allowed: " in error
+    assert "critic_lr_init" in error
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         train.main(["--resume", str(tmp_path)])
+
+
+@pytest.mark.parametrize(
+    ("config", "text", "expected"),
+    [
+        (ECDConfig, "float16=true", True),
+        (ECDConfig, "float16=False", False),
+        (ECDConfig, "weight_period_s=1", 1.0),
+        (ECDConfig, "window_steps=8", 8),
+        (DSPConfig, "on_heartbeat_loss=stop", "stop"),
+        (DSPConfig, "heartbeat_timeout_s=2.5e-1", 0.25),
+        (DDPGConfig, "actor_hidden=[16,16]", (16, 16)),
+        (DDPGConfig, "actor_output_bound=none", None),
+        (DDPGConfig, "actor_output_bound=2", 2.0),
+    ],
+)
+def test_an_override_is_parsed_to_its_fields_type(config, text, expected):
+    name, value = train.parse_override(config, "--x", {}, text)
+    assert name == text.partition("=")[0]
+    assert value == expected and type(value) is type(expected)
+
+
+@pytest.mark.parametrize(
+    ("config", "text", "message"),
+    [
+        (ECDConfig, "float16", "expected FIELD=VALUE, got 'float16'"),
+        (ECDConfig, "float16=1", "ECDConfig.float16 must be bool, got '1'"),
+        (ECDConfig, "window_steps=1.5", "ECDConfig.window_steps must be int, got '1.5'"),
+        (ECDConfig, "window_steps=true", "ECDConfig.window_steps must be int"),
+        (ECDConfig, "weight_period_s=fast", "ECDConfig.weight_period_s must be float"),
+        (DSPConfig, "on_heartbeat_loss=maybe", "must be Literal['hold', 'stop'], got 'maybe'"),
+        (DDPGConfig, "actor_hidden=[1.5]", "must be tuple[int, ...]"),
+    ],
+)
+def test_an_override_of_the_wrong_type_is_refused(config, text, message):
+    with pytest.raises(argparse.ArgumentTypeError) as error:
+        train.parse_override(config, "--x", {}, text)
+    assert message in str(error.value)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--ecd", "speed=1"], "argument --ecd: unknown ECDConfig field 'speed'; allowed: "),
+        (["--dsp", "speed=1"], "allowed: heartbeat_timeout_s, on_heartbeat_loss, nack_period_s"),
+        (["--dsp", "noise_seed=1"], "DSPConfig.noise_seed is set by --seed, not by --dsp"),
+        (
+            ["--dsp", "bring_down_after_upright_s=0"],
+            "DSPConfig.bring_down_after_upright_s is set by --bring-down-after, not by --dsp",
+        ),
+        (["--agent", "total_steps=5"], "DDPGConfig.total_steps is set by --minutes"),
+        (["--agent", "seed=5"], "DDPGConfig.seed is set by --seed"),
+        (["--agent", "dt_s=0.01"], "DDPGConfig.dt_s is set by the control period"),
+        (["--ecd", "float16=true"], "--ecd needs --link can"),
+        (["--dsp", "on_heartbeat_loss=stop"], "--dsp needs --link can"),
+        (["--link", "direct", "--realtime"], "--realtime needs --link can"),
+    ],
+)
+def test_override_options_refuse_with_a_parser_error(args, message, capsys, tmp_path):
+    if "needs" not in message:
+        args = [*args, "--link", "can"]
+    with pytest.raises(SystemExit) as exit_:
+        train.main([*args, "--out", str(tmp_path / "never"), *SHORT])
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "never").exists()
+
+
+def test_the_allowed_fields_leave_out_what_the_trainer_sets():
+    with pytest.raises(argparse.ArgumentTypeError) as error:
+        train.parse_override(DDPGConfig, "--agent", train.AGENT_SET_BY, "x=1")
+    allowed = str(error.value).partition("allowed: ")[2].split(", ")
+    assert allowed == [
+        f.name for f in dataclasses.fields(DDPGConfig) if f.name not in train.AGENT_SET_BY
+    ]

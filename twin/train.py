@@ -18,12 +18,19 @@ forgets the swing-up (recipe-findings §3).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import functools
 import json
 import os
+import shlex
 import shutil
+import sys
 import tempfile
 import time
+import types
+import typing
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,12 +43,26 @@ import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin import training_log
+from twin.can.dsp import DSPConfig
+from twin.can.ecd import ECDConfig
 from twin.config import ControlConfig
 from twin.snapshot import get_env_state, set_env_state
 from twin.training_log import LOGS_DIR
 from twin.trial import BringDown, run_trial, swing_up_time_s
 
+if typing.TYPE_CHECKING:
+    import rerun.blueprint as rrb
+
 STEPS_PER_MINUTE = 3000  # at f_s = 50 Hz
+#: Fields that the trainer sets itself, per configuration, and what sets them: an override
+#: of one would be silently replaced.
+AGENT_SET_BY = {
+    "total_steps": "--minutes",
+    "seed": "--seed",
+    "dt_s": "the control period (ControlConfig.dt_s)",
+}
+DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
+_WORDS = {"none": None, "null": None, "true": True, "false": False}  # VALUEs in any case
 
 
 @dataclass(frozen=True)
@@ -115,6 +136,14 @@ class Trainer:
         bar.close()
         self.agent.save_actor(out / "actor.safetensors")
         self.agent.save_agent(out / "agent.safetensors")
+
+    def extra_series(self) -> Iterable[tuple[str, np.ndarray, np.ndarray]]:
+        """Series (entity, sim_time [s], values) a trainer adds to train.rrd; here none."""
+        return ()
+
+    def extra_views(self) -> tuple[rrb.Container | rrb.View, ...]:
+        """Blueprint tabs of train.rrd that show ``extra_series``."""
+        return ()
 
     def advance(self) -> None:
         """One control step: act with noise, store the transition, one update."""
@@ -245,18 +274,86 @@ def write_config(out: Path, config: TrainConfig, agent: DDPGConfig, control: Con
     training_log.write_text_atomically(out / "config.json", text)
 
 
-def parse_override(text: str) -> tuple[str, object]:
-    """``FIELD=VALUE`` with VALUE as JSON (``none``/``null`` for None, numbers, true/false)."""
-    field, sep, value = text.partition("=")
+def parse_override(
+    config: type, option: str, set_by: Mapping[str, str], text: str
+) -> tuple[str, object]:
+    """``FIELD=VALUE`` of ``option`` for the dataclass ``config``, VALUE parsed to FIELD's type.
+
+    VALUE is JSON (numbers, lists) or a word: none/null, true/false (any case), or one of a
+    ``Literal``'s strings. Fields in ``set_by`` are refused with what sets them, since the
+    trainer would overwrite them; an unknown field is refused with the allowed ones.
+    """
+    name, sep, raw = text.partition("=")
     if not sep:
         raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
-    value = "null" if value.lower() == "none" else value
-    try:
-        return field, json.loads(value)
-    except json.JSONDecodeError:
+    if name in set_by:
         raise argparse.ArgumentTypeError(
-            f"{field}: {value!r} is not a number, bool or none"
+            f"{config.__name__}.{name} is set by {set_by[name]}, not by {option}"
+        )
+    allowed = [f.name for f in dataclasses.fields(config) if f.name not in set_by]
+    if name not in allowed:
+        raise argparse.ArgumentTypeError(
+            f"unknown {config.__name__} field {name!r}; allowed: {', '.join(allowed)}"
+        )
+    hint = typing.get_type_hints(config)[name]
+    try:
+        return name, _as_type(hint, _parsed(raw))
+    except ValueError:
+        expected = hint.__name__ if isinstance(hint, type) else repr(hint).replace("typing.", "")
+        raise argparse.ArgumentTypeError(
+            f"{config.__name__}.{name} must be {expected}, got {raw!r}"
         ) from None
+
+
+def _parsed(raw: str) -> object:
+    """VALUE as a word of ``_WORDS``, as JSON, or else as the text itself (a Literal's choice)."""
+    if raw.lower() in _WORDS:
+        return _WORDS[raw.lower()]
+    try:
+        return json.loads(raw)
+    except json.JSONDecodeError:
+        return raw
+
+
+def _as_type(hint, value: object) -> object:
+    """``value`` (parsed JSON) as the type annotation ``hint``, or ValueError if it is not one."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        for option in args:
+            with contextlib.suppress(ValueError):
+                return _as_type(option, value)
+    elif origin is typing.Literal:
+        if value in args:
+            return value
+    elif origin is tuple:
+        if isinstance(value, list):
+            return tuple(_as_type(args[0], item) for item in value)
+    elif hint in (bool, int, type(None)):
+        if type(value) is hint:  # no bool for an int
+            return value
+    elif hint is float:
+        if type(value) in (int, float):
+            return float(value)
+    raise ValueError(f"{value!r} is not {hint}")
+
+
+def add_override_option(
+    parser: argparse.ArgumentParser,
+    option: str,
+    config: type,
+    set_by: Mapping[str, str],
+    example: str,
+    needs: str = "",
+) -> None:
+    """A repeatable ``option FIELD=VALUE`` that overrides a field of the dataclass ``config``."""
+    parser.add_argument(
+        option,
+        type=functools.partial(parse_override, config, option, set_by),
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help=f"override a field of {config.__name__}, e.g. {example} (repeatable{needs})",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -306,14 +403,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=defaults.bring_down_after_upright_s,
         help="reset to hanging rest after the pole was upright this long [s]; 0: never",
     )
-    parser.add_argument(
-        "--agent",
-        type=parse_override,
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help="override a DDPGConfig field, e.g. actor_output_bound=none (repeatable)",
-    )
+    add_override_option(parser, "--agent", DDPGConfig, AGENT_SET_BY, "actor_output_bound=none")
     parser.add_argument(
         "--link",
         choices=("direct", "can"),
@@ -324,6 +414,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--realtime", action="store_true", help="with --link can: pace to the wall clock (50 Hz)"
     )
+    with_can = "; with --link can"
+    add_override_option(parser, "--ecd", ECDConfig, {}, "float16=true", with_can)
+    add_override_option(parser, "--dsp", DSPConfig, DSP_SET_BY, "on_heartbeat_loss=stop", with_can)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -331,8 +424,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> Path:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.realtime and args.link != "can":
-        parser.error("--realtime needs --link can")
+    for name in ("realtime", "ecd", "dsp"):
+        if getattr(args, name) and args.link != "can":
+            parser.error(f"--{name} needs --link can")
     if args.resume is not None:
         if args.link != "direct":
             parser.error("--resume continues direct runs only")
@@ -350,24 +444,26 @@ def main(argv: list[str] | None = None) -> Path:
         )
         twin.models.find(config.model)  # a clear error before anything is written
         control = ControlConfig()
-        fields = {f.name for f in dataclasses.fields(DDPGConfig)} - {"total_steps", "seed"}
-        overrides = dict(args.agent)
-        unknown = set(overrides) - fields
-        if unknown:
-            raise SystemExit(
-                f"unknown --agent field(s) {sorted(unknown)}; allowed: {sorted(fields)}"
-            )
         agent_config = DDPGConfig(
-            **overrides, total_steps=config.steps, seed=config.seed, dt_s=control.dt_s
+            **dict(args.agent), total_steps=config.steps, seed=config.seed, dt_s=control.dt_s
         )
         stamp = time.strftime("%Y%m%d-%H%M%S")
         out = args.out or LOGS_DIR / f"{Path(config.model).stem}-seed{config.seed}-{stamp}"
         out.mkdir(parents=True, exist_ok=True)
         write_config(out, config, agent_config, control)
         if args.link == "can":
-            from twin.can.link import CanTrainer  # here: twin.can.link imports this module
+            from twin.can.link import CanTrainer, LinkConfig  # here: it imports this module
 
-            trainer = CanTrainer(config, DDPG(agent_config), control, realtime=args.realtime)
+            trainer = CanTrainer(
+                config,
+                DDPG(agent_config),
+                control,
+                LinkConfig(dsp=DSPConfig(**dict(args.dsp)), ecd=ECDConfig(**dict(args.ecd))),
+                realtime=args.realtime,
+                made_by=shlex.join(
+                    ["python", "-m", "twin.train", *(sys.argv[1:] if argv is None else argv)]
+                ),
+            )
         else:
             trainer = Trainer(config, DDPG(agent_config), control)
     trainer.run(out, progress=not args.no_progress)

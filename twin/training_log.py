@@ -3,7 +3,9 @@
 Per step: the series of ``STEP_SERIES`` on a simulated-time timeline. Per simulated minute: a
 line of ``metrics.jsonl``. Both, and the noise-free trials, go into the rerun recording
 ``train.rrd``, which is rewritten whole (atomically) at every checkpoint from the run's arrays:
-one bulk ``send_columns`` call per series.
+one bulk ``send_columns`` call per series. A trainer adds series of its own to the recording,
+and the blueprint tabs that show them, through ``extra_series`` and ``extra_views`` (the CAN
+trainer's bus figures under /can; the direct trainer has none).
 """
 
 from __future__ import annotations
@@ -121,10 +123,10 @@ def write_text_atomically(path: Path, text: str) -> None:
 
 
 def write_outputs(out: Path, trainer) -> None:
-    """metrics.jsonl and train.rrd from everything the run has so far."""
+    """metrics.jsonl and train.rrd from everything the run has so far, the trainer's extras too."""
     lines = "".join(json.dumps(line) + "\n" for line in trainer.minutes)
     write_text_atomically(out / "metrics.jsonl", lines)
-    with recording(out / "train.rrd", _blueprint()) as stream:
+    with recording(out / "train.rrd", _blueprint(trainer.extra_views())) as stream:
         steps = trainer.step
         t_s = (np.arange(steps) + 1) * trainer.control.dt_s
         for name, column in _COLUMN.items():
@@ -138,9 +140,11 @@ def write_outputs(out: Path, trainer) -> None:
             for name in TRIAL_SERIES:
                 entity = f"eval/at_{round(entry['minute'] * 60):04d}s/{name}"
                 send_series(stream, entity, "trial_time", trial.t_s, getattr(trial, name))
+        for entity, times_s, values in trainer.extra_series():
+            send_series(stream, entity, "sim_time", times_s, values)
 
 
-def _blueprint() -> rrb.Blueprint:
+def _blueprint(extra_views: tuple[rrb.Container | rrb.View, ...]) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Tabs(
             rrb.Vertical(
@@ -155,5 +159,6 @@ def _blueprint() -> rrb.Blueprint:
                 name="per minute",
             ),
             rrb.TimeSeriesView(origin="/eval", name="noise-free trials"),
+            *extra_views,
         )
     )

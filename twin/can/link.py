@@ -15,11 +15,13 @@ Besides the trainer's outputs, a run writes into ``logs/<run>/``:
 
 - ``bus.blf``: every frame on the bus (python-can's BLF writer), timestamped with the run's
   wall-clock start plus simulated time;
-- ``bus.rrd``: bus load per second, the actor version the DSP runs, its compute time per
-  step, weight-transfer durations, frames dropped by faults and transitions lost, on the
-  ``sim_time`` timeline of ``train.rrd`` (training time; the start-up before the first
-  actor arrives is negative). ``training_log.write_outputs`` takes no extra series, so they
-  go into a recording of their own (``rerun logs/<run>/bus.rrd``);
+- ``bus.json`` beside it, written first: ``"synthetic": true`` and how the log was made (the
+  command, model, seed, link configuration), the convention of the project's synthetic
+  recordings (twin.can.bus_log.metadata_path), so that no reader takes it for the rig's;
+- in ``train.rrd``, under /can and in a tab "CAN bus": bus load per second, the actor version
+  the DSP runs, its compute time per step, weight-transfer durations, frames dropped by
+  faults and transitions lost, on its ``sim_time`` timeline (training time; the start-up
+  before the first actor arrives is negative, the final actor's deployment after the end);
 - a ``bus`` entry in each line of ``metrics.jsonl`` with the minute's figures.
 
 A CAN run writes no resumable checkpoints: the bus, DSP and ECD states are not saved.
@@ -31,6 +33,7 @@ import dataclasses
 import json
 import os
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,15 +44,15 @@ import rerun.blueprint as rrb
 from agents.ddpg import DDPG
 from twin import training_log
 from twin.can.bus import SimulatedBus
+from twin.can.bus_log import metadata_path
 from twin.can.dsp import DSP, DSPConfig, Tick
 from twin.can.ecd import ECD, ECDConfig
 from twin.can.faults import Faults, FaultyBus
 from twin.can.protocol import BOOT_MODULO, Mode
 from twin.config import ControlConfig
-from twin.recording import recording, send_series
 from twin.train import TrainConfig, Trainer, write_config
 
-#: Per-tick series of bus.rrd (under /can).
+#: Per-tick series of train.rrd under /can.
 TICK_SERIES = ("dsp/actor_version", "dsp/compute_us", "dsp/mode", "faults/dropped", "ecd/lost")
 _STALL_S = 60.0  # simulated time without a training step that counts as a broken link
 
@@ -150,7 +153,9 @@ class CanTrainer(Trainer):
         control: ControlConfig,
         link: LinkConfig = LinkConfig(),
         realtime: bool = False,
+        made_by: str = "twin.can.link.CanTrainer",
     ):
+        """``made_by``: what made the run, for bus.json (``twin.train`` passes its command)."""
         super().__init__(config, agent, control)
         dsp = dataclasses.replace(
             link.dsp,
@@ -158,7 +163,7 @@ class CanTrainer(Trainer):
             noise_seed=config.seed,
         )
         self.link_config = dataclasses.replace(link, dsp=dsp)
-        self.realtime = realtime
+        self.realtime, self.made_by = realtime, made_by
         self.link: Link | None = None
         self.ticks: dict[str, list[float]] = {name: [] for name in ("t_s", *TICK_SERIES)}
         self.train_start_s: float | None = None  # link time of the first training step
@@ -166,6 +171,7 @@ class CanTrainer(Trainer):
 
     def run(self, out: Path, progress: bool = True) -> None:
         self._write_config(out)
+        self._write_bus_metadata(out)
         self.link = Link(
             self.env,
             self.agent,
@@ -184,7 +190,32 @@ class CanTrainer(Trainer):
             logger.stop()
             self.link.close()
         os.replace(partial, out / "bus.blf")
-        self._write_bus_recording(out)
+        training_log.write_outputs(out, self)  # with the final actor's deployment
+
+    def extra_series(self) -> Iterator[tuple[str, np.ndarray, np.ndarray]]:
+        """The bus's series under /can, on train.rrd's sim_time (step k at (k + 1)·T_s)."""
+        link = self.link
+        offset_s = (self.train_start_s or 0.0) - self.control.dt_s  # the first step's tick: T_s
+        ticks = {name: np.array(values) for name, values in self.ticks.items()}
+        for name in TICK_SERIES:
+            yield f"can/{name}", ticks["t_s"] - offset_s, ticks[name]
+        stats = link.bus.stats
+        window_t_s = (np.arange(len(stats.busy_per_window_s)) + 0.5) * stats.window_s
+        yield "can/bus/load", window_t_s - offset_s, stats.window_loads()
+        switched_s = np.array([switched for _, _, switched in link.dsp.accepted])
+        yield (
+            "can/weights/transfer_s",
+            switched_s - offset_s,
+            np.array(_transfer_durations(link.dsp.accepted)),
+        )
+
+    def extra_views(self) -> tuple[rrb.Container]:
+        """A tab "CAN bus" with one time-series view per group of /can."""
+        views = (
+            rrb.TimeSeriesView(origin=f"/can/{group}", name=group)
+            for group in ("bus", "weights", "dsp", "ecd", "faults")
+        )
+        return (rrb.Vertical(*views, name="CAN bus"),)
 
     def advance(self) -> None:
         """Control periods until one in train mode; that one is the training step."""
@@ -216,8 +247,7 @@ class CanTrainer(Trainer):
         super().close_minute(wall_s)
 
     def save_checkpoint(self, out: Path) -> None:
-        """No resumable checkpoint for a CAN run; the bus recording is brought up to date."""
-        self._write_bus_recording(out)
+        """None for a CAN run: the bus, DSP and ECD states are not saved, so it cannot resume."""
 
     def _tick(self) -> Tick:
         link = self.link
@@ -276,40 +306,20 @@ class CanTrainer(Trainer):
         saved["link"] = dataclasses.asdict(self.link_config)
         training_log.write_text_atomically(path, json.dumps(saved, indent=2))
 
-    def _write_bus_recording(self, out: Path) -> None:
-        link = self.link
-        # train.rrd puts step k at (k + 1)·T_s: the first training step's tick goes to T_s.
-        offset_s = (self.train_start_s or 0.0) - self.control.dt_s
-        ticks = {name: np.array(values) for name, values in self.ticks.items()}
-        with recording(out / "bus.rrd", _blueprint()) as stream:
-            for name in TICK_SERIES:
-                send_series(stream, f"can/{name}", "sim_time", ticks["t_s"] - offset_s, ticks[name])
-            stats = link.bus.stats
-            window_t_s = (np.arange(len(stats.busy_per_window_s)) + 0.5) * stats.window_s
-            send_series(
-                stream, "can/bus/load", "sim_time", window_t_s - offset_s, stats.window_loads()
-            )
-            switched_s = np.array([switched for _, _, switched in link.dsp.accepted])
-            send_series(
-                stream,
-                "can/weights/transfer_s",
-                "sim_time",
-                switched_s - offset_s,
-                _transfer_durations(link.dsp.accepted),
-            )
+    def _write_bus_metadata(self, out: Path) -> None:
+        """bus.json: bus.blf is made by the twin, not recorded on the rig, and how."""
+        metadata = {
+            "synthetic": True,
+            "made_by": self.made_by,
+            "model": self.config.model,
+            "seed": self.config.seed,
+            "link": dataclasses.asdict(self.link_config),
+            "files": ["bus.blf"],
+        }
+        path = metadata_path(out / "bus.blf")
+        training_log.write_text_atomically(path, json.dumps(metadata, indent=1))
 
 
 def _transfer_durations(accepted: list[tuple[int, float, float]]) -> list[float]:
     """Seconds from a set's WeightsBegin reaching the DSP to the DSP switching to it."""
     return [switched - begun for _, begun, switched in accepted]
-
-
-def _blueprint() -> rrb.Blueprint:
-    return rrb.Blueprint(
-        rrb.Vertical(
-            *(
-                rrb.TimeSeriesView(origin=f"/can/{group}", name=group)
-                for group in ("bus", "weights", "dsp", "ecd", "faults")
-            )
-        )
-    )
