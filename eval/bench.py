@@ -7,16 +7,26 @@ safeguards, reward, observation) and of dm_control's ``cartpole/swingup``, and t
 update each) of ``python -m twin.train`` run whole (logging, trials and checkpoints included)
 and of Stable-Baselines3's DDPG with the same network sizes and batch on the same twin
 (through ``twin.gym_adapter``), and their ratio. Needs the ``bench`` extra.
+
+``python -m eval.bench recording``: reading a BLF log of an hour of the rig's traffic (50 Hz,
+five step frames a step, a heartbeat every 100 ms) into a ``Recording`` with
+``twin.can.bus_log.read_recording``, against python-can's reader with cantools decoding each
+frame (what a reader without the vectorised decoding does), and the reader's peak memory.
 """
 
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
+import tracemalloc
+from pathlib import Path
 
+import can
 import numpy as np
 
 import twin
+from twin.can import protocol
 
 
 def steps_per_second(env, steps: int, repeats: int, seed: int = 0) -> float:
@@ -101,6 +111,69 @@ def sb3_steps_per_second(steps: int, model: str) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def write_traffic(path: Path, steps: int) -> int:
+    """A log of ``steps`` control steps of well-formed DSP traffic (a swing-like x, θ; every
+    step frame, a heartbeat every fifth step); returns the number of frames."""
+    frames_written = 0
+    with can.Logger(path) as logger:
+        for k in range(steps):
+            measured = {"X": 0.1 * np.sin(k / 100), "Theta": np.pi * np.cos(k / 37)}
+            frames = [
+                protocol.encode(
+                    name, {"Step": k % protocol.STEP_MODULO} | (measured if i == 0 else {})
+                )
+                for i, name in enumerate(protocol.STEP_FRAMES)
+            ]
+            if k % 5 == 0:
+                frames.append(protocol.encode("DspHeartbeat", {"Counter": (k // 5) % 256}))
+            for i, frame in enumerate(frames):
+                frame.timestamp = 1.7e9 + 0.02 * k + 1.35e-4 * i
+                logger.on_message_received(frame)
+            frames_written += len(frames)
+    return frames_written
+
+
+def read_peak_bytes(path: Path):
+    """(recording, peak bytes Python allocated while reading it)."""
+    from twin.can.bus_log import read_recording
+
+    tracemalloc.start()
+    try:
+        recording = read_recording(path)
+        return recording, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def bench_recording(minutes: float) -> dict[str, float]:
+    from twin.can.bus_log import read_recording
+
+    steps = round(minutes * 60 / 0.02)
+    with tempfile.TemporaryDirectory() as out:
+        path = Path(out) / "traffic.blf"
+        frames = write_traffic(path, steps)
+        start = time.perf_counter()
+        recording = read_recording(path)
+        ours_s = time.perf_counter() - start
+        assert len(recording) == steps
+        _, peak_bytes = read_peak_bytes(path)
+        start = time.perf_counter()
+        decoded = sum(1 for frame in can.LogReader(path) if protocol.decode(frame))
+        baseline_s = time.perf_counter() - start
+    print(f"{minutes:g} min of traffic: {steps:,} steps, {frames:,} frames in BLF")
+    print(f"{'reader':<40}{'seconds':>9}{'frames/s':>12}{'vs baseline':>13}")
+    for name, seconds in (
+        ("twin.can.bus_log.read_recording", ours_s),
+        ("python-can + cantools, frame by frame", baseline_s),
+    ):
+        print(f"{name:<40}{seconds:>9.2f}{frames / seconds:>12,.0f}{baseline_s / seconds:>13.2f}")
+    print(
+        f"peak memory of read_recording: {peak_bytes / 2**20:.1f} MiB, "
+        f"{peak_bytes / frames:.0f} bytes a frame ({decoded:,} frames decoded by the baseline)"
+    )
+    return {"ours_s": ours_s, "baseline_s": baseline_s, "peak_bytes": peak_bytes}
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m eval.bench",
@@ -115,11 +188,15 @@ def main(argv: list[str] | None = None) -> None:
     train.add_argument("--minutes", type=float, default=2.0, help="simulated minutes (default 2)")
     train.add_argument("--sb3-steps", type=int, default=2000, help="SB3 steps timed (default 2000)")
     train.add_argument("--model", default="long_rod", help="model (default long_rod)")
+    recording = sub.add_parser("recording", help="reading an hour's CAN log vs frame by frame")
+    recording.add_argument("--minutes", type=float, default=60.0, help="of traffic (default 60)")
     args = parser.parse_args(argv)
     if args.what == "env":
         bench_env(args.steps, args.repeats)
-    else:
+    elif args.what == "train":
         bench_train(args.minutes, args.sb3_steps, args.model)
+    else:
+        bench_recording(args.minutes)
 
 
 if __name__ == "__main__":

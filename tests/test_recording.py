@@ -1,7 +1,6 @@
 """Reading CAN logs into recordings: every format, the decoding, and what a broken log gets."""
 
 import copy
-import time
 
 import can
 import numpy as np
@@ -9,6 +8,7 @@ import pytest
 from cantools.autosar.end_to_end import apply_profile2_crc, check_profile2_crc
 
 from eval import recording as recording_cli
+from eval.bench import read_peak_bytes, write_traffic
 from eval.make_recording import SyntheticRig, make_recording, true_parameters
 from twin.can import protocol
 from twin.can.bus_log import (
@@ -22,6 +22,10 @@ from twin.can.bus_log import (
 FORMATS = ("blf", "asc", "log", "trc", "csv")
 SECONDS = 6.0
 STEPS = int(SECONDS / 0.02)
+#: Peak bytes a frame that reading may allocate: measured 180-200 (17 kept while streaming,
+#: the rest sorting the frames into rows); holding the frames as can.Message objects would
+#: take 265 for those alone.
+BYTES_PER_FRAME = 300
 
 
 @pytest.fixture(scope="module")
@@ -259,27 +263,15 @@ def test_step_counter_wraps_and_reboots_start_a_session(logs, frames, tmp_path):
 
 
 @pytest.mark.slow
-def test_an_hour_of_traffic_reads_in_seconds(tmp_path):
-    """180,000 control steps (5 step frames each, a heartbeat every 100 ms) in BLF."""
-    steps = 180_000
+def test_an_hour_of_traffic_reads_in_bounded_memory(tmp_path):
+    """180,000 control steps in BLF read in memory proportional to the frames, a few hundred
+    bytes each at the peak: the frames are streamed, never all held as objects. How fast it
+    reads is ``python -m eval.bench recording``'s figure."""
     path = tmp_path / "hour.blf"
-    with can.Logger(path) as logger:
-        for k in range(steps):
-            measured = {"X": 0.1 * np.sin(k / 100), "Theta": np.pi * np.cos(k / 37)}
-            frames = [
-                protocol.encode(name, {"Step": k % 65_536} | (measured if i == 0 else {}))
-                for i, name in enumerate(protocol.STEP_FRAMES)
-            ]
-            if k % 5 == 0:
-                frames.append(protocol.encode("DspHeartbeat", {"Counter": (k // 5) % 256}))
-            for i, frame in enumerate(frames):
-                frame.timestamp = 1.7e9 + 0.02 * k + 1.35e-4 * i
-                logger.on_message_received(frame)
-    started = time.perf_counter()
-    recording = read_recording(path)
-    elapsed_s = time.perf_counter() - started
-    assert len(recording) == steps and not recording.missing.any()
-    assert elapsed_s < 30, f"an hour of traffic took {elapsed_s:.1f} s"
+    frames = write_traffic(path, 180_000)
+    recording, peak_bytes = read_peak_bytes(path)
+    assert len(recording) == 180_000 and not recording.missing.any()
+    assert peak_bytes / frames < BYTES_PER_FRAME
 
 
 def test_frames_lost_on_the_bus_show_as_missing_steps(tmp_path):
