@@ -11,7 +11,7 @@ from rerun.chunk import RrdReader
 from safetensors.numpy import load_file
 
 from agents.config import DDPGConfig
-from twin import train, training_log
+from twin import overrides, train, training_log
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 
@@ -113,7 +113,7 @@ def test_bad_arguments_are_clear_errors(tmp_path, capsys):
     ],
 )
 def test_an_override_is_parsed_to_its_fields_type(config, text, expected):
-    name, value = train.parse_override(config, "--x", {}, text)
+    name, value = overrides.parse(config, "--x", {}, text)
     assert name == text.partition("=")[0]
     assert value == expected and type(value) is type(expected)
 
@@ -132,7 +132,7 @@ def test_an_override_is_parsed_to_its_fields_type(config, text, expected):
 )
 def test_an_override_of_the_wrong_type_is_refused(config, text, message):
     with pytest.raises(argparse.ArgumentTypeError) as error:
-        train.parse_override(config, "--x", {}, text)
+        overrides.parse(config, "--x", {}, text)
     assert message in str(error.value)
 
 
@@ -165,7 +165,7 @@ def test_override_options_refuse_with_a_parser_error(args, message, capsys, tmp_
 
 def test_the_allowed_fields_leave_out_what_the_trainer_sets():
     with pytest.raises(argparse.ArgumentTypeError) as error:
-        train.parse_override(DDPGConfig, "--agent", train.AGENT_SET_BY, "x=1")
+        overrides.parse(DDPGConfig, "--agent", train.AGENT_SET_BY, "x=1")
     allowed = str(error.value).partition("allowed: ")[2].split(", ")
     assert allowed == [
         f.name for f in dataclasses.fields(DDPGConfig) if f.name not in train.AGENT_SET_BY

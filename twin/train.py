@@ -18,9 +18,7 @@ forgets the swing-up (recipe-findings §3).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
-import functools
 import json
 import os
 import shlex
@@ -28,9 +26,8 @@ import shutil
 import sys
 import tempfile
 import time
-import types
 import typing
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,7 +39,7 @@ from tqdm import tqdm
 import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
-from twin import training_log
+from twin import overrides, training_log
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 from twin.config import ControlConfig
@@ -62,7 +59,6 @@ AGENT_SET_BY = {
     "dt_s": "the control period (ControlConfig.dt_s)",
 }
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
-_WORDS = {"none": None, "null": None, "true": True, "false": False}  # VALUEs in any case
 
 
 @dataclass(frozen=True)
@@ -274,88 +270,6 @@ def write_config(out: Path, config: TrainConfig, agent: DDPGConfig, control: Con
     training_log.write_text_atomically(out / "config.json", text)
 
 
-def parse_override(
-    config: type, option: str, set_by: Mapping[str, str], text: str
-) -> tuple[str, object]:
-    """``FIELD=VALUE`` of ``option`` for the dataclass ``config``, VALUE parsed to FIELD's type.
-
-    VALUE is JSON (numbers, lists) or a word: none/null, true/false (any case), or one of a
-    ``Literal``'s strings. Fields in ``set_by`` are refused with what sets them, since the
-    trainer would overwrite them; an unknown field is refused with the allowed ones.
-    """
-    name, sep, raw = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
-    if name in set_by:
-        raise argparse.ArgumentTypeError(
-            f"{config.__name__}.{name} is set by {set_by[name]}, not by {option}"
-        )
-    allowed = [f.name for f in dataclasses.fields(config) if f.name not in set_by]
-    if name not in allowed:
-        raise argparse.ArgumentTypeError(
-            f"unknown {config.__name__} field {name!r}; allowed: {', '.join(allowed)}"
-        )
-    hint = typing.get_type_hints(config)[name]
-    try:
-        return name, _as_type(hint, _parsed(raw))
-    except ValueError:
-        expected = hint.__name__ if isinstance(hint, type) else repr(hint).replace("typing.", "")
-        raise argparse.ArgumentTypeError(
-            f"{config.__name__}.{name} must be {expected}, got {raw!r}"
-        ) from None
-
-
-def _parsed(raw: str) -> object:
-    """VALUE as a word of ``_WORDS``, as JSON, or else as the text itself (a Literal's choice)."""
-    if raw.lower() in _WORDS:
-        return _WORDS[raw.lower()]
-    try:
-        return json.loads(raw)
-    except json.JSONDecodeError:
-        return raw
-
-
-def _as_type(hint, value: object) -> object:
-    """``value`` (parsed JSON) as the type annotation ``hint``, or ValueError if it is not one."""
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if origin in (typing.Union, types.UnionType):
-        for option in args:
-            with contextlib.suppress(ValueError):
-                return _as_type(option, value)
-    elif origin is typing.Literal:
-        if value in args:
-            return value
-    elif origin is tuple:
-        if isinstance(value, list):
-            return tuple(_as_type(args[0], item) for item in value)
-    elif hint in (bool, int, type(None)):
-        if type(value) is hint:  # no bool for an int
-            return value
-    elif hint is float:
-        if type(value) in (int, float):
-            return float(value)
-    raise ValueError(f"{value!r} is not {hint}")
-
-
-def add_override_option(
-    parser: argparse.ArgumentParser,
-    option: str,
-    config: type,
-    set_by: Mapping[str, str],
-    example: str,
-    needs: str = "",
-) -> None:
-    """A repeatable ``option FIELD=VALUE`` that overrides a field of the dataclass ``config``."""
-    parser.add_argument(
-        option,
-        type=functools.partial(parse_override, config, option, set_by),
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help=f"override a field of {config.__name__}, e.g. {example} (repeatable{needs})",
-    )
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m twin.train",
@@ -403,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=defaults.bring_down_after_upright_s,
         help="reset to hanging rest after the pole was upright this long [s]; 0: never",
     )
-    add_override_option(parser, "--agent", DDPGConfig, AGENT_SET_BY, "actor_output_bound=none")
+    overrides.add_option(parser, "--agent", DDPGConfig, AGENT_SET_BY, "actor_output_bound=none")
     parser.add_argument(
         "--link",
         choices=("direct", "can"),
@@ -415,8 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--realtime", action="store_true", help="with --link can: pace to the wall clock (50 Hz)"
     )
     with_can = "; with --link can"
-    add_override_option(parser, "--ecd", ECDConfig, {}, "float16=true", with_can)
-    add_override_option(parser, "--dsp", DSPConfig, DSP_SET_BY, "on_heartbeat_loss=stop", with_can)
+    overrides.add_option(parser, "--ecd", ECDConfig, {}, "float16=true", with_can)
+    overrides.add_option(parser, "--dsp", DSPConfig, DSP_SET_BY, "on_heartbeat_loss=stop", with_can)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
