@@ -15,10 +15,12 @@ a temporary name and renamed when complete. ``--drop`` loses that share of the D
 (``twin.can.faults``). ``--nominal`` makes the unmodified twin the rig, without noise.
 
 Experiments: ``identification`` plays ``twin.identify.Excitation`` (pulses and a chirp of the
-speed command with the pole hanging, then a free decay; repeated for longer runs) as the
-DSP's command source in run mode. ``policy`` sends an actor (``--policy``, a shipped name or
-a ``.safetensors`` file) to the DSP as a weight transfer — so the log holds its weights, for
-closed-loop replay — and the DSP runs it from hanging rest once it has arrived.
+speed command with the pole hanging, then a free decay; repeated for longer runs) through
+the protocol's excite mode, as ``python -m twin.can.excite`` does on the rig: the ECD's
+``twin.can.excite.Exciter`` streams it in EcdCommand frames. ``policy`` sends an actor
+(``--policy``, a shipped name or a ``.safetensors`` file) to the DSP as a weight transfer —
+so the log holds its weights, for closed-loop replay — and the DSP runs it from hanging rest
+once it has arrived.
 
 Files: ``synthetic-<model>[-nominal]-<experiment>-seed<N>.<suffix>`` and the metadata
 ``….json`` beside them (``"synthetic": true``, the true parameters, noise, latency, what the
@@ -50,6 +52,7 @@ from twin.can import protocol
 from twin.can.bus import SimulatedBus
 from twin.can.bus_log import metadata_path
 from twin.can.dsp import DSP, DSPConfig
+from twin.can.excite import Exciter
 from twin.can.faults import Faults, FaultyBus
 from twin.can.protocol import Format
 from twin.can.weights import WeightSender
@@ -108,20 +111,6 @@ class NoisyEncoders(Encoders):
         return super().measure(
             x_m + self.x_noise_m * x_noise, theta_rad + self.theta_noise_rad * theta_noise
         )
-
-
-class ScriptedCommand:
-    """A command source in place of the DSP's actor: the next a = v*/v_max of a script on
-    each call (one per control step), whatever the observation; 0 after its end."""
-
-    def __init__(self, commands_m_s: np.ndarray, v_max_m_s: float):
-        self.commands = np.asarray(commands_m_s, dtype=np.float64) / v_max_m_s
-        self.k = 0
-
-    def __call__(self, features: np.ndarray) -> np.ndarray:
-        a = self.commands[self.k] if self.k < len(self.commands) else 0.0
-        self.k += 1
-        return np.array([a], dtype=np.float32)
 
 
 class ActorDeployment:
@@ -203,14 +192,12 @@ def make_recording(
         noise_seed=rig.seed,
     )
     dsp = DSP(dsp_bus, env, agent, control, dsp_config)
-    node_buses, deployment = [dsp_bus], None
     if params is None:
-        script = excitation.commands(control.dt_s)
         steps = int(round(seconds / control.dt_s))
-        dsp.actor = ScriptedCommand(np.resize(script, steps), control.v_max_m_s)
+        ecd = Exciter(bus.attach(), np.resize(excitation.commands(control.dt_s), steps))
     else:
-        deployment = ActorDeployment(bus.attach(), params)
-        node_buses.append(deployment.bus)
+        ecd = ActorDeployment(bus.attach(), params)
+    node_buses = [dsp_bus, ecd.bus]
     partials = [path.with_name(f".{path.stem}.partial{path.suffix}") for path in paths]
     loggers = [can.Logger(partial) for partial in partials]
     bus.listeners.extend(loggers)
@@ -219,9 +206,8 @@ def make_recording(
             t_s = k * control.dt_s
             bus.advance(t_s)
             dsp.tick(t_s)
-            if deployment is not None:
-                bus.advance(t_s + control.dt_s / 2)
-                deployment.poll(t_s + control.dt_s / 2)
+            bus.advance(t_s + control.dt_s / 2)
+            ecd.poll(t_s + control.dt_s / 2)
         bus.advance(seconds + control.dt_s)
     except BaseException:
         for logger, partial in zip(loggers, partials, strict=True):
@@ -253,7 +239,7 @@ def make_recording(
         "frames": bus.stats.frames,
         "bus_load": bus.stats.load(bus.now_s),
         "dsp": dict(dsp.counters),
-        "actor_active_at_s": None if deployment is None else deployment.active_at_s,
+        "actor_active_at_s": None if params is None else ecd.active_at_s,
     }
     for sidecar in {metadata_path(path) for path in paths}:
         write_text_atomically(sidecar, json.dumps(metadata, indent=1))

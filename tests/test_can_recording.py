@@ -95,7 +95,10 @@ def test_every_frame_of_the_blf_reads_back_and_decodes_with_the_dbc(run_dir):
         assert not frame.is_extended_id
         protocol.DATABASE.decode_message(frame.arbitration_id, frame.data)  # as any reader would
         names.add(protocol.decode(frame)[0])  # and the E2E CRC holds where there is one
-    assert names == {m.name for m in protocol.DATABASE.messages} - {"WeightsNack"}
+    assert names == {m.name for m in protocol.DATABASE.messages} - {
+        "WeightsNack",
+        "EcdCommand",
+    }  # training has no excite mode
     times = [frame.timestamp for frame in frames]
     assert times == sorted(times) and times[-1] - times[0] < 30
 

@@ -101,4 +101,4 @@ def test_a_terminal_state_has_no_command_so_nothing_pairs_across_a_restart():
 def test_an_undefined_mode_is_a_frame_error():
     name, signals = frames(0, kinds=("DspAction",))[0]
     with pytest.raises(protocol.FrameError, match="mode"):
-        TransitionAssembler().add(name, signals | {"Mode": 3})
+        TransitionAssembler().add(name, signals | {"Mode": 4})

@@ -81,7 +81,9 @@ def test_every_format_round_trips(logs, suffix):
     assert recording.start.sum() == 1 and recording.start[0]
     np.testing.assert_array_equal(recording.step, np.arange(STEPS))
     np.testing.assert_allclose(np.diff(recording.t_s), 0.02, atol=1e-3)
-    assert (recording.mode == protocol.Mode.RUN).all()
+    # The DSP's first step precedes the ECD's first EcdMode: stop, then excite mode.
+    assert recording.mode[0] == protocol.Mode.STOP
+    assert (recording.mode[1:] == protocol.Mode.EXCITE).all()
 
 
 def test_decoding_matches_cantools(logs, frames):

@@ -137,3 +137,11 @@ def test_closed_loop_replay_with_the_actor_from_the_log(tmp_path_factory):
     assert error.theta_rms_rad < 0.01 and error.x_rms_m < 2e-3
     np.testing.assert_allclose(replayed.a[:first_run], 0.0)
     assert np.abs(recording.theta_rad[-50:]).max() < 0.3  # it did swing up
+
+
+def test_closed_loop_replay_of_an_excite_run_plays_the_ecds_commands(unmodified):
+    """Excite-mode rows carry the ECD's command, not an actor's: no actor is needed."""
+    replayed = replay_closed_loop(unmodified, "long_rod", actors={})
+    np.testing.assert_allclose(replayed.a[:-1], unmodified.a[:-1], atol=1e-6)
+    error = replay_error(unmodified, replayed)
+    assert error.theta_rms_rad < 2e-3 and error.x_rms_m < 1e-4

@@ -22,7 +22,8 @@ and after, and the true values where a synthetic recording names them) and ``ide
 
 Replaying an upright balancing phase open loop diverges: identify from swinging or hanging
 runs, e.g. ``Excitation`` (speed pulses and a chirp with the pole hanging, then a free
-decay), which is what ``python -m eval.make_recording`` plays and a user records on the rig.
+decay), which ``python -m twin.can.excite`` plays on the rig through the DSP's excite mode
+(and ``python -m eval.make_recording`` on a synthetic rig).
 """
 
 from __future__ import annotations

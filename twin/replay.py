@@ -324,7 +324,10 @@ def _place_task(task, physics, recording: Recording, k: int) -> None:
 
 def _closed_loop_action(recording, k, actors, features, task) -> float:
     """a_k of the recorded actor on the twin's features, with the recorded exploration noise
-    (the recorded a_k minus the actor's command on the recorded features) in train mode."""
+    (the recorded a_k minus the actor's command on the recorded features) in train mode; the
+    recorded a_k in excite mode (the ECD's script)."""
+    if recording.mode[k] == Mode.EXCITE:  # the ECD's command, not an actor's
+        return float(np.nan_to_num(recording.a[k]))
     policy = actors.get(int(recording.actor_version[k]))
     if policy is None or recording.mode[k] == Mode.STOP:
         return 0.0

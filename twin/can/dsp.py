@@ -10,9 +10,12 @@ and asking the ECD for it would put the bus inside the control loop. The OU proc
 runs on the DSP; σ is the ECD's schedule, sent in EcdMode. The frames carry the action as
 applied, noise included, which is what the ECD stores.
 
-The mode in effect: STOP (command 0) while there is no actor; else the commanded mode while
-ECD heartbeats arrive; without one for ``heartbeat_timeout_s``, RUN with the last good actor
-("hold") or STOP ("stop"), as configured. State frames go out every step in every mode.
+The mode in effect: the commanded mode while ECD heartbeats arrive, but STOP (command 0)
+while there is no actor unless the mode is EXCITE (an identification experiment: the ECD
+streams the speed command in EcdCommand, and the DSP applies the latest one while it is at
+most ``command_timeout_s`` old, else 0); without a heartbeat for ``heartbeat_timeout_s``,
+RUN with the last good actor ("hold") or STOP ("stop"), as configured. The safeguards and
+the clipping act in every mode; state frames go out every step in every mode.
 
 Plant restarts, at the hard limit |x| > x_max and at the bring-down once the pole has been
 upright for ``bring_down_after_upright_s`` (as the direct trainer does): the terminal state
@@ -59,6 +62,9 @@ class DSPConfig:
     nack_period_s: float = 0.1
     nacks_per_period: int = 32
     bring_down_after_upright_s: float = 20.0  # 0: never
+    # Excite mode: an EcdCommand older than this is stale (command 0). The ECD answers each
+    # step's DspMeasured, so a fresh one is < 20 ms old; 50 ms bridges one lost frame.
+    command_timeout_s: float = 0.05
     boot: int = 0  # boot counter, mod 16: a restarted DSP counts on
     noise_seed: int = 0
 
@@ -67,7 +73,7 @@ class DSPConfig:
             raise ValueError(
                 f"on_heartbeat_loss must be 'hold' or 'stop', not {self.on_heartbeat_loss!r}"
             )
-        for name in ("heartbeat_timeout_s", "nack_period_s"):
+        for name in ("heartbeat_timeout_s", "nack_period_s", "command_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"DSPConfig.{name} must be > 0")
         if not self.bring_down_after_upright_s >= 0:
@@ -99,6 +105,7 @@ class DSP:
     ):
         self.bus, self.env, self.config, self.actor_config = bus, env, config, actor
         self.dt_s = control.dt_s  # also the compute budget of a step
+        self.v_max_m_s = control.v_max_m_s
         self.receiver = WeightReceiver(
             param_count(actor.actor_sizes), config.nack_period_s, config.nacks_per_period
         )
@@ -116,11 +123,13 @@ class DSP:
                 "rejected_sets",
                 "non_finite_actions",
                 "overruns",
+                "stale_commands",
             ),
             0,
         )
         self.accepted: list[tuple[int, float, float]] = []  # (version, begin arrived, switched)
         self._last_heartbeat_s: float | None = None
+        self._command: tuple[float, float] | None = None  # EcdCommand: (v* [m/s], arrived)
         self._observation = env.reset().observation
         self._restart_pending = False
         self._bring_down = BringDown(config.bring_down_after_upright_s, self.dt_s)
@@ -149,7 +158,7 @@ class DSP:
             self.step += 1
             self._restart_pending = False
         self.mode = self._mode_in_effect(now_s)
-        a = self._action(self._observation["features"])
+        a = self._action(self._observation["features"], now_s)
         self._send_state(self._observation)
         time_step = self._plant(lambda: self.env.step([a]))
         self._send_command(a, time_step)
@@ -190,6 +199,8 @@ class DSP:
             self.commanded, self.sigma = Mode(signals["Mode"]), signals["Sigma"]
         elif name == "EcdHeartbeat":
             self._last_heartbeat_s = now_s
+        elif name == "EcdCommand":
+            self._command = (signals["VStar"], now_s)
         elif name == "WeightsBegin":
             self.receiver.begin(signals["Version"], signals["Params"], signals["Format"], now_s)
         elif name == "WeightsChunk":
@@ -206,15 +217,18 @@ class DSP:
     def _mode_in_effect(self, now_s: float) -> Mode:
         last = self._last_heartbeat_s
         self.heartbeat_lost = last is None or now_s - last > self.config.heartbeat_timeout_s
-        if self.actor is None:
-            return Mode.STOP
         if self.heartbeat_lost:
-            return Mode.RUN if self.config.on_heartbeat_loss == "hold" else Mode.STOP
+            hold = self.actor is not None and self.config.on_heartbeat_loss == "hold"
+            return Mode.RUN if hold else Mode.STOP
+        if self.actor is None and self.commanded is not Mode.EXCITE:
+            return Mode.STOP
         return self.commanded
 
-    def _action(self, features: np.ndarray) -> float:
+    def _action(self, features: np.ndarray, now_s: float) -> float:
         if self.mode is Mode.STOP:
             return 0.0
+        if self.mode is Mode.EXCITE:
+            return self._excitation(now_s)
         a = float(self.actor(features)[0])
         if self.mode is Mode.TRAIN:
             a += self.noise.sample(self.sigma)
@@ -222,6 +236,13 @@ class DSP:
             self.counters["non_finite_actions"] += 1
             return 0.0
         return a
+
+    def _excitation(self, now_s: float) -> float:
+        """a = v*/v_max of the latest EcdCommand; 0 (the cart held) if it is stale."""
+        if self._command is None or now_s - self._command[1] > self.config.command_timeout_s:
+            self.counters["stale_commands"] += 1
+            return 0.0
+        return self._command[0] / self.v_max_m_s
 
     def _header(self) -> dict[str, int]:
         return {"Step": self.step % STEP_MODULO, "Boot": self.config.boot}

@@ -87,10 +87,7 @@ class ECD:
         self._credit = 0.0
         self._last_poll_s: float | None = None
         self._next_transfer_s = 0.0
-        self._heartbeat = protocol.Cycle("EcdHeartbeat")
-        self._mode_cycle = protocol.Cycle("EcdMode")
-        self._mode_sent: Mode | None = None
-        self._heartbeat_counter = self._mode_counter = 0
+        self._status = protocol.EcdStatus()
 
     @property
     def deployed(self) -> bool:
@@ -153,17 +150,9 @@ class ECD:
         self.step += 1
 
     def _send_status(self, now_s: float) -> None:
-        if self._heartbeat.due(now_s):
-            updates = self.agent.update_count % (1 << 24)
-            signals = {"Counter": self._heartbeat_counter, "Updates": updates}
-            self.bus.send(protocol.encode("EcdHeartbeat", signals))
-            self._heartbeat_counter = (self._heartbeat_counter + 1) % 256
-        if self._mode_cycle.due(now_s) or self.mode != self._mode_sent:
-            sigma = self.agent.sigma(self.step) if self.mode is Mode.TRAIN else 0.0
-            signals = {"Counter": self._mode_counter, "Mode": self.mode, "Sigma": sigma}
-            self.bus.send(protocol.encode("EcdMode", signals))
-            self._mode_sent = self.mode
-            self._mode_counter = (self._mode_counter + 1) % 16
+        sigma = self.agent.sigma(self.step) if self.mode is Mode.TRAIN else 0.0
+        for frame in self._status.frames(now_s, self.mode, sigma, self.agent.update_count):
+            self.bus.send(frame)
 
     def _send_weights(self, now_s: float) -> None:
         elapsed_s = 0.0 if self._last_poll_s is None else now_s - self._last_poll_s

@@ -32,11 +32,12 @@ STEP_FRAMES = STATE_FRAMES + COMMAND_FRAMES
 
 
 class Mode(enum.IntEnum):
-    """What the DSP does with its actor (EcdMode.Mode, DspHeartbeat.Mode, DspAction.Mode)."""
+    """Where the DSP's command comes from (EcdMode.Mode, DspHeartbeat.Mode, DspAction.Mode)."""
 
     STOP = 0  # command 0: the speed loop holds the cart
     TRAIN = 1  # actor + exploration noise
     RUN = 2  # actor alone
+    EXCITE = 3  # the ECD's EcdCommand: an identification experiment, no actor needed
 
 
 class Format(enum.IntEnum):
@@ -117,6 +118,31 @@ class Cycle:
         on_time = next_s is not None and now_s < next_s + self.period_s
         self._next_s = (next_s if on_time else now_s) + self.period_s
         return True
+
+
+class EcdStatus:
+    """The ECD's cyclic frames: EcdHeartbeat every 100 ms, EcdMode every 200 ms and at once
+    on a change of mode, each with its alive counter."""
+
+    def __init__(self):
+        self._heartbeat, self._mode = Cycle("EcdHeartbeat"), Cycle("EcdMode")
+        self._heartbeat_counter = self._mode_counter = 0
+        self._mode_sent: Mode | None = None
+
+    def frames(self, now_s: float, mode: Mode, sigma: float, updates: int) -> list[can.Message]:
+        """What is due at ``now_s``: σ is the exploration noise (train mode), ``updates``
+        the learner's update count."""
+        frames = []
+        if self._heartbeat.due(now_s):
+            signals = {"Counter": self._heartbeat_counter, "Updates": updates % (1 << 24)}
+            frames.append(encode("EcdHeartbeat", signals))
+            self._heartbeat_counter = (self._heartbeat_counter + 1) % 256
+        if self._mode.due(now_s) or mode != self._mode_sent:
+            signals = {"Counter": self._mode_counter, "Mode": mode, "Sigma": sigma}
+            frames.append(encode("EcdMode", signals))
+            self._mode_sent = mode
+            self._mode_counter = (self._mode_counter + 1) % 16
+        return frames
 
 
 def unwrap(raw: int, reference: int, modulo: int) -> int:
