@@ -84,6 +84,13 @@ def plot_recording(recording: Recording, path: Path) -> None:
     save_figure(fig, path)
 
 
+def _shown(value) -> str:
+    """A value as printed; a long list of versions as its count and range."""
+    if isinstance(value, list) and len(value) > 8:
+        return f"{len(value)} ({value[0]} … {value[-1]})"
+    return str(value)
+
+
 def _counts(values: np.ndarray):
     return zip(*np.unique(values, return_counts=True), strict=True)
 
@@ -106,7 +113,7 @@ def main(argv: list[str] | None = None) -> dict:
         parser.error(str(error))
     found = summary(recording)
     for name, value in found.items():
-        print(f"{name:22s} {value}")
+        print(f"{name:22s} {_shown(value)}")
     if args.csv:
         write_csv(recording, args.csv)
     if args.png:
