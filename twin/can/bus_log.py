@@ -171,6 +171,7 @@ def read_recording(path: str | os.PathLike, control: ControlConfig = ControlConf
         decoded[name], bad = _decode(_MESSAGES[name], sink)
         if bad:
             rejected[name] = bad
+    frames.sinks.clear()  # the raw payloads are decoded: free them before the rows are built
     if not len(decoded["DspMeasured"][0]):
         bad = f" (rejected, bad length or CRC: {rejected})" if rejected else ""
         raise RecordingError(f"{path}: {frames.describe()}; no DspMeasured frame to build on{bad}")
@@ -389,7 +390,7 @@ def _decode(message, sink) -> tuple[tuple[np.ndarray, dict[str, np.ndarray]], in
     """(timestamps, signals) of the frames of ``message`` with the right length and a valid
     E2E CRC, decoded all at once; and how many were rejected."""
     times = np.frombuffer(sink[0], dtype=np.float64)
-    payload = np.frombuffer(bytes(sink[1]), dtype=np.uint8).reshape(-1, 8)
+    payload = np.frombuffer(sink[1], dtype=np.uint8).reshape(-1, 8)
     good = np.frombuffer(sink[2], dtype=np.uint8) == message.length
     if any(signal.name == "Crc" for signal in message.signals):
         good &= _crc_ok(payload, message.length, message.frame_id & 0xFF)
@@ -448,17 +449,21 @@ def _assemble(
     decoded: dict, transfers: list[_Transfer], info: RecordingInfo, control: ControlConfig
 ) -> Recording:
     """Rows from the decoded step frames: one per step number of each boot session."""
+    # One entry per step frame, in arrival order: compact types, since a log of an hour has a
+    # million frames (the step counter is 16 bits, the boot counter 4).
     kinds, times, boots, steps = [], [], [], []
     for kind, name in enumerate(STEP_FRAMES):
         t, signals = decoded[name]
-        kinds.append(np.full(len(t), kind))
+        kinds.append(np.full(len(t), kind, dtype=np.int8))
         times.append(t)
-        boots.append(signals["Boot"])
-        steps.append(signals["Step"])
-    index = np.concatenate([np.arange(len(t)) for t in times])
+        boots.append(signals.pop("Boot").astype(np.int8))
+        steps.append(signals.pop("Step").astype(np.int32))
+    index = np.concatenate([np.arange(len(t), dtype=np.int32) for t in times])
     kind, t, boot, raw = (np.concatenate(x) for x in (kinds, times, boots, steps))
+    del kinds, times, boots, steps
     order = np.argsort(t, kind="stable")
     kind, index, t, boot, raw = kind[order], index[order], t[order], boot[order], raw[order]
+    del order
 
     new_session = np.r_[True, boot[1:] != boot[:-1]]
     session = np.cumsum(new_session) - 1
@@ -473,6 +478,7 @@ def _assemble(
     offsets = np.r_[0, np.cumsum(high - low + 1)]
     n = int(offsets[-1])
     row = offsets[session] + unwrapped - low[session]
+    del new_session, session, delta, climb, unwrapped
 
     row_step = np.concatenate([np.arange(lo, hi + 1) for lo, hi in zip(low, high, strict=True)])
     row_boot = np.repeat(boot[firsts], high - low + 1)
