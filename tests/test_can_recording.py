@@ -122,3 +122,12 @@ def test_a_candump_export_decodes_with_cantools_from_the_shell(run_dir, tmp_path
 def test_options_that_need_the_other_link_are_refused(args):
     with pytest.raises(SystemExit):
         train.main(args)
+
+
+def test_faults_from_the_command_line_lose_frames_and_show_in_the_log(tmp_path):
+    out = tmp_path / "faulty"
+    train.main([*SHORT, "--faults", "drop=0.05", "--faults", "seed=3", "--out", str(out)])
+    assert json.loads((out / "config.json").read_text())["link"]["faults"]["drop"] == 0.05
+    (line,) = [json.loads(t) for t in (out / "metrics.jsonl").read_text().splitlines()]
+    assert line["bus"]["dropped_frames"] > 0 and line["bus"]["lost_transitions"] > 0
+    assert read_recording(out / "bus.blf").missing.any()  # the DSP's lost frames

@@ -87,8 +87,10 @@ def test_resume_continues_bit_identically(run_dir, tmp_path):
 
 
 def test_bad_arguments_are_clear_errors(tmp_path, capsys):
-    with pytest.raises(ValueError, match="unknown model 'middle_rod'"):
+    with pytest.raises(SystemExit):
         train.main(["--model", "middle_rod", "--out", str(tmp_path / "x"), *SHORT])
+    assert "unknown model 'middle_rod'; known models: long_rod" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
     with pytest.raises(SystemExit):
         train.main(["--agent", "learning_rate=1", "--out", str(tmp_path / "y"), *SHORT])
     error = capsys.readouterr().err
@@ -151,6 +153,8 @@ def test_an_override_of_the_wrong_type_is_refused(config, text, message):
         (["--agent", "dt_s=0.01"], "DDPGConfig.dt_s is set by the control period"),
         (["--ecd", "float16=true"], "--ecd needs --link can"),
         (["--dsp", "on_heartbeat_loss=stop"], "--dsp needs --link can"),
+        (["--faults", "drop=0.01"], "--faults needs --link can"),
+        (["--faults", "drop=2"], "Faults.drop is a probability"),
         (["--link", "direct", "--realtime"], "--realtime needs --link can"),
     ],
 )

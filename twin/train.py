@@ -42,6 +42,7 @@ from agents.ddpg import DDPG
 from twin import overrides, training_log
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
+from twin.can.faults import Faults
 from twin.config import ControlConfig
 from twin.snapshot import get_env_state, set_env_state
 from twin.training_log import LOGS_DIR
@@ -331,14 +332,43 @@ def build_parser() -> argparse.ArgumentParser:
     with_can = "; with --link can"
     overrides.add_option(parser, "--ecd", ECDConfig, {}, "float16=true", with_can)
     overrides.add_option(parser, "--dsp", DSPConfig, DSP_SET_BY, "on_heartbeat_loss=stop", with_can)
+    overrides.add_option(parser, "--faults", Faults, {}, "drop=0.01 (both nodes)", with_can)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
+
+
+def _configs(args: argparse.Namespace):
+    """(TrainConfig, DDPGConfig, LinkConfig or None for --link direct) from the options; a
+    ValueError or FileNotFoundError names what is wrong."""
+    config = TrainConfig(
+        model=str(args.model),
+        minutes=args.minutes,
+        seed=args.seed,
+        eval_every_minutes=args.eval_every,
+        eval_seconds=args.eval_seconds,
+        checkpoint_every_minutes=args.checkpoint_every,
+        bring_down_after_upright_s=args.bring_down_after,
+    )
+    twin.models.find(config.model)
+    agent = DDPGConfig(
+        **dict(args.agent), total_steps=config.steps, seed=config.seed, dt_s=ControlConfig().dt_s
+    )
+    if args.link != "can":
+        return config, agent, None
+    from twin.can.link import LinkConfig  # here: it imports this module
+
+    link = LinkConfig(
+        dsp=DSPConfig(**dict(args.dsp)),
+        ecd=ECDConfig(**dict(args.ecd)),
+        faults=Faults(**dict(args.faults)),
+    )
+    return config, agent, link
 
 
 def main(argv: list[str] | None = None) -> Path:
     parser = build_parser()
     args = parser.parse_args(argv)
-    for name in ("realtime", "ecd", "dsp"):
+    for name in ("realtime", "ecd", "dsp", "faults"):
         if getattr(args, name) and args.link != "can":
             parser.error(f"--{name} needs --link can")
     if args.resume is not None:
@@ -347,36 +377,26 @@ def main(argv: list[str] | None = None) -> Path:
         out = args.resume
         trainer = Trainer.resume(out)
     else:
-        config = TrainConfig(
-            model=str(args.model),
-            minutes=args.minutes,
-            seed=args.seed,
-            eval_every_minutes=args.eval_every,
-            eval_seconds=args.eval_seconds,
-            checkpoint_every_minutes=args.checkpoint_every,
-            bring_down_after_upright_s=args.bring_down_after,
-        )
-        twin.models.find(config.model)  # a clear error before anything is written
+        try:  # every configuration error before anything is written
+            config, agent_config, link = _configs(args)
+        except (ValueError, FileNotFoundError) as error:
+            parser.error(str(error))
         control = ControlConfig()
-        agent_config = DDPGConfig(
-            **dict(args.agent), total_steps=config.steps, seed=config.seed, dt_s=control.dt_s
-        )
         stamp = time.strftime("%Y%m%d-%H%M%S")
         out = args.out or LOGS_DIR / f"{Path(config.model).stem}-seed{config.seed}-{stamp}"
         out.mkdir(parents=True, exist_ok=True)
         write_config(out, config, agent_config, control)
-        if args.link == "can":
-            from twin.can.link import CanTrainer, LinkConfig  # here: it imports this module
+        if link is not None:
+            from twin.can.link import CanTrainer  # here: it imports this module
 
+            made_by = ["python", "-m", "twin.train", *(sys.argv[1:] if argv is None else argv)]
             trainer = CanTrainer(
                 config,
                 DDPG(agent_config),
                 control,
-                LinkConfig(dsp=DSPConfig(**dict(args.dsp)), ecd=ECDConfig(**dict(args.ecd))),
+                link,
                 realtime=args.realtime,
-                made_by=shlex.join(
-                    ["python", "-m", "twin.train", *(sys.argv[1:] if argv is None else argv)]
-                ),
+                made_by=shlex.join(made_by),
             )
         else:
             trainer = Trainer(config, DDPG(agent_config), control)
