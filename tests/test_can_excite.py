@@ -159,3 +159,10 @@ def test_the_cli_says_when_no_dsp_answers(tmp_path, monkeypatch):
     with pytest.raises(TimeoutError, match="no DspMeasured"):
         excite.main(["--interface", "virtual", "--channel", "nobody", "--out", str(out)])
     assert not out.exists() and not list(tmp_path.iterdir())  # nothing half-written
+
+
+def test_the_cli_names_a_bus_it_cannot_open(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        excite.main(["--interface", "no-such-interface", "--out", str(tmp_path / "x.blf")])
+    assert stop.value.code == 2
+    assert "cannot open the no-such-interface bus 'can0'" in capsys.readouterr().err

@@ -135,7 +135,11 @@ def main(argv: list[str] | None = None) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(f".{out.stem}.partial{out.suffix}")
     print(f"excitation of {len(commands_m_s) * ControlConfig().dt_s:g} s on {args.channel}")
-    with can.Bus(interface=args.interface, channel=args.channel, receive_own_messages=True) as bus:
+    try:
+        bus = can.Bus(interface=args.interface, channel=args.channel, receive_own_messages=True)
+    except (can.CanError, OSError, ValueError) as error:
+        parser.error(f"cannot open the {args.interface} bus {args.channel!r}: {error}")
+    with bus:
         logger = can.Logger(partial)
         try:
             exciter = run(bus, commands_m_s, tap=logger.on_message_received)
