@@ -4,6 +4,7 @@ Every transition the ECD learns from is checked against what the DSP did in thos
 consecutive steps; every actor the DSP switches to against a set the ECD sent.
 """
 
+import dataclasses
 import threading
 import time
 
@@ -28,6 +29,8 @@ FAST = LinkConfig(
     dsp=DSPConfig(bring_down_after_upright_s=0.0),
     ecd=ECDConfig(weight_period_s=0.5),
 )
+#: float32 sets: the small actor's 289 chunks take three control periods (float16's 145, two).
+FLOAT32 = dataclasses.replace(FAST, ecd=dataclasses.replace(FAST.ecd, float16=False))
 QUANTUM = 3e-4  # the step frames' resolution, in observation units
 
 
@@ -39,6 +42,7 @@ class Harness:
         self.link = Link(self.env, DDPG(agent_config), config=config)
         self.truth = {}  # (boot, k) -> (o_k, a_k, r_{k+1})
         self.sent = {}  # version -> parameters as the DSP should receive them
+        self.formats = {}  # version -> Format it was sent in
         self.learnt = []
         self.frames = can.BufferedReader()
         self.link.bus.listeners.append(self.frames)
@@ -48,6 +52,7 @@ class Harness:
 
         def record_start(version, params, fmt, now_s):
             self.sent[version] = params.astype(fmt.dtype).astype(np.float32)
+            self.formats[version] = fmt
             start(version, params, fmt, now_s)
 
         def record_learn(transition):
@@ -68,6 +73,16 @@ class Harness:
             self.check_actor()
         assert self.link.dsp.counters["hard_limit_hits"] == 0  # no restarts in the truth
         return ticks
+
+    def run_into_a_transfer(self, chunks_left: int = 50):
+        """After a second, until a weight transfer has begun and is far from done."""
+        self.run(1.0)
+        sender = self.link.ecd.sender
+        for _ in range(100):
+            if sender.transfer is not None and len(sender.transfer.queue) >= chunks_left:
+                return
+            self.run(0.02)
+        raise AssertionError(f"no transfer with {chunks_left} chunks left in 2 s")
 
     def check_actor(self):
         dsp = self.link.dsp
@@ -119,6 +134,21 @@ def test_a_clean_link_learns_from_every_step_and_runs_every_set_sent(harness):
     assert h.link.ecd.agent.update_count == h.link.ecd.step - SMALL.batch_size + 1
 
 
+def test_training_sets_go_as_float16_and_the_final_one_as_float32(harness):
+    h = harness(config=LinkConfig(dsp=FAST.dsp))  # the default ECD: float16 every second
+    h.run(3.0)
+    assert len(h.formats) >= 2 and set(h.formats.values()) == {Format.FLOAT16}
+    ecd = h.link.ecd
+    ecd.finish()
+    for _ in range(25):  # a float32 set takes 1.78 s
+        if ecd.deployed:
+            break
+        h.run(0.2)
+    assert ecd.deployed and h.formats[ecd.final_version] is Format.FLOAT32
+    # The DSP runs bit for bit the learner's actor (check_actor compares it at every step).
+    np.testing.assert_array_equal(h.sent[ecd.final_version], ecd.agent.actor.params.numpy())
+
+
 @pytest.mark.parametrize(
     "faults",
     [
@@ -154,11 +184,8 @@ def test_corrupted_weight_chunks_are_rejected_and_the_last_good_actor_kept(harne
 @pytest.mark.parametrize("on_loss", ["hold", "stop"])
 def test_an_ecd_that_stops_mid_transfer(harness, on_loss):
     dsp_config = DSPConfig(bring_down_after_upright_s=0.0, on_heartbeat_loss=on_loss)
-    h = harness(config=LinkConfig(dsp=dsp_config, ecd=FAST.ecd))
-    h.run(1.0)
-    ecd = h.link.ecd
-    while ecd.sender.transfer is None or len(ecd.sender.transfer.queue) < 50:
-        h.run(0.02)  # until a transfer has begun but is far from done
+    h = harness(config=dataclasses.replace(FLOAT32, dsp=dsp_config))
+    h.run_into_a_transfer()
     version, actor = h.link.dsp.active_version, h.link.dsp.actor
     h.drain_frames()
     ticks = h.run(2.0, poll_ecd=False)
@@ -178,11 +205,9 @@ def test_an_ecd_that_stops_mid_transfer(harness, on_loss):
 
 
 def test_a_dsp_restart_mid_transfer(harness):
-    h = harness()
-    h.run(1.0)
+    h = harness(config=FLOAT32)
+    h.run_into_a_transfer()
     ecd = h.link.ecd
-    while ecd.sender.transfer is None or len(ecd.sender.transfer.queue) < 50:
-        h.run(0.02)
     h.link.restart_dsp()
     assert h.link.dsp.actor is None and h.link.dsp.config.boot == 1
     h.drain_frames()

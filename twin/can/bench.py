@@ -3,8 +3,8 @@
     python -m twin.can.bench [--seconds 60] [--model long_rod]
 
 Runs the DSP emulator and the ECD (training as in ``--link can``) for the given simulated
-time in three settings: float32 sets every 2 s (the default: back to back), float16 sets
-every second (back to back), and one set only (the bus idle after it). Prints the bus load
+time in three settings: float16 sets every second (the default: back to back), float32
+sets every 2 s (back to back), and one float32 set only (the bus idle after it). Prints the bus load
 (overall, lowest and highest second), each transfer's duration (WeightsBegin at the DSP to
 the switch), the longest queueing of a step frame, and the DSP's compute time per step
 (mean, 99th percentile, max) against the 20 ms budget, apart for steps during a transfer and
@@ -27,9 +27,9 @@ from twin.can.link import Link, LinkConfig
 from twin.config import ControlConfig
 
 SETTINGS = {
-    "float32 every 2 s": ECDConfig(),
-    "float16 every 1 s": ECDConfig(float16=True, weight_period_s=1.0),
-    "one float32 set": ECDConfig(weight_period_s=math.inf),
+    "float16 every 1 s (default)": ECDConfig(),
+    "float32 every 2 s": ECDConfig(float16=False, weight_period_s=2.0),
+    "one float32 set": ECDConfig(float16=False, weight_period_s=math.inf),
 }
 
 
