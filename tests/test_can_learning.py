@@ -12,7 +12,9 @@ from twin.train import TrainConfig
 
 @pytest.mark.slow
 def test_one_percent_frame_loss_still_learns_to_swing_the_short_rod_up(tmp_path):
-    config = TrainConfig(model="short_rod", seed=0, minutes=15, eval_every_minutes=15)
+    # The rig's whole 30 minutes: a shorter run compresses the schedules (σ, learning rates),
+    # and at 15 minutes seed 0 swung up only after 17 s of the trial.
+    config = TrainConfig(model="short_rod", seed=0, minutes=30, eval_every_minutes=30)
     control = ControlConfig()
     agent = DDPG(DDPGConfig(total_steps=config.steps, seed=config.seed, dt_s=control.dt_s))
     trainer = CanTrainer(config, agent, control, LinkConfig(faults=Faults(drop=0.01)))
