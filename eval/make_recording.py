@@ -33,7 +33,6 @@ import argparse
 import json
 import math
 import os
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -58,7 +57,7 @@ from twin.can.protocol import Format
 from twin.can.weights import WeightSender
 from twin.config import ControlConfig
 from twin.sensors import Encoders
-from twin.training_log import LOGS_DIR, write_text_atomically
+from twin.training_log import LOGS_DIR, command_line, write_text_atomically
 
 RECORDINGS_DIR = LOGS_DIR / "recordings"
 FORMATS = ("blf", "asc", "log", "trc", "csv")
@@ -298,7 +297,7 @@ def main(argv: list[str] | None = None) -> dict:
         policy=args.policy,
         drop=args.drop,
         control=control,
-        command="python -m eval.make_recording " + " ".join(sys.argv[1:] if argv is None else argv),
+        command=command_line("eval.make_recording", argv),
     )
     load = 100 * metadata["bus_load"]
     print(

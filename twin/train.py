@@ -21,9 +21,7 @@ import argparse
 import dataclasses
 import json
 import os
-import shlex
 import shutil
-import sys
 import tempfile
 import time
 import typing
@@ -337,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _configs(args: argparse.Namespace):
+def _configs(args: argparse.Namespace, control: ControlConfig):
     """(TrainConfig, DDPGConfig, LinkConfig or None for --link direct) from the options; a
     ValueError or FileNotFoundError names what is wrong."""
     config = TrainConfig(
@@ -351,7 +349,7 @@ def _configs(args: argparse.Namespace):
     )
     twin.models.find(config.model)
     agent = DDPGConfig(
-        **dict(args.agent), total_steps=config.steps, seed=config.seed, dt_s=ControlConfig().dt_s
+        **dict(args.agent), total_steps=config.steps, seed=config.seed, dt_s=control.dt_s
     )
     if args.link != "can":
         return config, agent, None
@@ -377,11 +375,11 @@ def main(argv: list[str] | None = None) -> Path:
         out = args.resume
         trainer = Trainer.resume(out)
     else:
+        control = ControlConfig()
         try:  # every configuration error before anything is written
-            config, agent_config, link = _configs(args)
+            config, agent_config, link = _configs(args, control)
         except (ValueError, FileNotFoundError) as error:
             parser.error(str(error))
-        control = ControlConfig()
         stamp = time.strftime("%Y%m%d-%H%M%S")
         out = args.out or LOGS_DIR / f"{Path(config.model).stem}-seed{config.seed}-{stamp}"
         out.mkdir(parents=True, exist_ok=True)
@@ -389,14 +387,13 @@ def main(argv: list[str] | None = None) -> Path:
         if link is not None:
             from twin.can.link import CanTrainer  # here: it imports this module
 
-            made_by = ["python", "-m", "twin.train", *(sys.argv[1:] if argv is None else argv)]
             trainer = CanTrainer(
                 config,
                 DDPG(agent_config),
                 control,
                 link,
                 realtime=args.realtime,
-                made_by=shlex.join(made_by),
+                made_by=training_log.command_line("twin.train", argv),
             )
         else:
             trainer = Trainer(config, DDPG(agent_config), control)

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
+import sys
 import tempfile
 from pathlib import Path
 
@@ -120,6 +122,12 @@ def write_text_atomically(path: Path, text: str) -> None:
         f.write(text)
     os.chmod(partial, 0o644)
     os.replace(partial, path)
+
+
+def command_line(module: str, argv: list[str] | None) -> str:
+    """``python -m module ARGS`` as a shell reads it: what made a run or a log, for its
+    metadata (``argv`` as given to a ``main``, else the process's own arguments)."""
+    return shlex.join(["python", "-m", module, *(sys.argv[1:] if argv is None else argv)])
 
 
 def write_outputs(out: Path, trainer) -> None:

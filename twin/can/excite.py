@@ -23,7 +23,6 @@ import argparse
 import dataclasses
 import json
 import os
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -37,7 +36,7 @@ from twin.can.bus_log import metadata_path
 from twin.can.protocol import FrameError, Mode
 from twin.config import ControlConfig
 from twin.identify import Excitation
-from twin.training_log import LOGS_DIR, write_text_atomically
+from twin.training_log import LOGS_DIR, command_line, write_text_atomically
 
 _MEASURED_ID = protocol.DATABASE.get_message_by_name("DspMeasured").frame_id
 #: Without a DspMeasured for this long the CLI gives up: no DSP on the bus.
@@ -151,9 +150,7 @@ def main(argv: list[str] | None = None) -> Path:
     os.replace(partial, out)
     metadata = {
         "synthetic": args.interface == "virtual",  # a virtual bus has only emulated DSPs
-        "made_by": " ".join(
-            ["python -m twin.can.excite", *(sys.argv[1:] if argv is None else argv)]
-        ),
+        "made_by": command_line("twin.can.excite", argv),
         "experiment": "identification",
         "excitation": dataclasses.asdict(excitation),
         "interface": args.interface,
