@@ -22,7 +22,7 @@ from twin.can.bus_log import (
 FORMATS = ("blf", "asc", "log", "trc", "csv")
 SECONDS = 6.0
 STEPS = int(SECONDS / 0.02)
-#: Peak bytes a frame that reading may allocate: measured 95 (17 kept while streaming, the
+#: Peak bytes a frame that reading may allocate: measured 94 (17 kept while streaming, the
 #: rest sorting the frames into rows); holding the frames as can.Message objects would take
 #: 265 for those alone.
 BYTES_PER_FRAME = 150
