@@ -10,8 +10,9 @@ must be in the log) and writes into the output directory (default
 - ``metrics.json``: the replay error (RMS and max of θ and x, overall and per window, phase
   lag, energy decay rates), the plant (latency, θ offset) and what reading the log found;
 - ``compare.rrd``: a rerun recording whose blueprint shows recorded and simulated series
-  overlaid (θ, x, command) and side by side, their errors, and a 3D view of both rigs, the
-  recorded one as a translucent ghost, all on one ``time`` timeline (``rerun compare.rrd``);
+  overlaid (θ, x, commands, estimates) beside their errors and a 3D view of both rigs, the
+  recorded one as a translucent ghost, and in a second tab side by side, all on one ``time``
+  timeline, replaying (``rerun compare.rrd``);
 - ``compare.png``: the overlaid series and the errors.
 
 Closed loop reads the weight transfers out of the log (a ``--link can`` training run's
@@ -36,10 +37,18 @@ import rerun.blueprint as rrb
 
 from agents.config import DDPGConfig
 from agents.policy import NumpyActor
+from twin import layout
 from twin.can.bus_log import Recording, RecordingError, read_recording, read_weight_sets
 from twin.can.protocol import Mode
 from twin.figures import save_figure
-from twin.recording import log_rig_geometry, recording, send_rig_motion, send_series
+from twin.layout import Quantity
+from twin.recording import (
+    log_rig_geometry,
+    recording,
+    send_angle,
+    send_rig_motion,
+    send_series,
+)
 from twin.replay import (
     Plant,
     ReplayError,
@@ -50,6 +59,7 @@ from twin.replay import (
     wrapped_difference,
 )
 from twin.training_log import LOGS_DIR, write_text_atomically
+from twin.wrap import break_at_wrap
 
 #: Series drawn for both runs (those a replay leaves unknown are skipped for it).
 SERIES = ("theta_rad", "x_m", "v_star_applied_m_s", "v_hat_m_s", "omega_hat_rad_s", "a")
@@ -62,7 +72,10 @@ _GHOST_PARTS = {
     "cart/pole/weight": rr.Points3D,
 }
 _GHOST_RGBA = [120, 120, 120, 70]
-_RECORDED_COLOR, _TWIN_COLOR = [40, 40, 40], [230, 120, 20]
+#: Each run's colour in the recording's views (light: the viewer's background is dark).
+_COLORS = {"recorded": (220, 220, 220), "twin": (230, 120, 20)}
+_THETA_ERROR = Quantity("θ error", "rad", layout.THETA.color)
+_X_ERROR = Quantity("x error", "m", layout.X.color)
 
 
 def angle_frame(recorded: Recording) -> tuple[float, str]:
@@ -150,55 +163,85 @@ def write_comparison(
     return metrics
 
 
-def _blueprint(angle: str) -> rrb.Blueprint:
-    """3D view and errors; the series overlaid; the same series side by side."""
-    label = "θ − π" if angle == "theta_from_hanging_rad" else "θ"
-    quantities = ((angle, label), ("x_m", "x"), ("v_star_applied_m_s", "v* applied"))
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Spatial3DView(origin="/rig", name="rig: recorded (ghost) and twin"),
-                rrb.TimeSeriesView(origin="/error", name="error (twin − recorded)"),
-            ),
-            rrb.Vertical(
-                *(
-                    rrb.TimeSeriesView(
-                        name=f"{label}: recorded and twin",
-                        contents=[f"/recorded/{name}", f"/twin/{name}"],
-                    )
-                    for name, label in quantities
-                ),
-                name="overlaid",
-            ),
-            rrb.Grid(
-                *(
-                    rrb.TimeSeriesView(origin=f"/{root}/{name}", name=f"{label} {root}")
-                    for name, label in quantities
-                    for root in ("recorded", "twin")
-                ),
-                grid_columns=2,
-                name="side by side",
-            ),
-            column_shares=[2, 3, 3],
+def _quantities(angle: str) -> dict[str, Quantity]:
+    """The series drawn for both runs, θ as ``angle`` (``angle_frame``)."""
+    theta = layout.THETA_FROM_HANGING if angle == "theta_from_hanging_rad" else layout.THETA
+    v_star_applied = Quantity("v* applied", "m/s", layout.V_STAR.color)
+    named = dict(
+        zip(
+            SERIES,
+            (theta, layout.X, v_star_applied, layout.V_HAT, layout.OMEGA_HAT, layout.A),
+            strict=True,
         )
     )
+    return {angle if name == "theta_rad" else name: q for name, q in named.items()}
+
+
+def _blueprint(angle: str) -> rrb.Blueprint:
+    """Tab "overlaid" (the viewer opens on it): the 3D rigs and the errors beside every series
+    of both runs overlaid; tab "side by side": each run's series in a column of its own. The
+    whole recording shown, replaying."""
+    whole = layout.whole("time")
+    quantities = _quantities(angle)
+
+    def run_line(root: str, name: str) -> layout.Line:
+        return layout.line(
+            f"/{root}/{name}",
+            quantities[name],
+            label=f"{root} {quantities[name].label}",
+            color=_COLORS[root],
+        )
+
+    overlaid = rrb.Horizontal(
+        rrb.Vertical(
+            layout.rig_view("/rig", "rig: recorded (ghost) and twin"),
+            layout.series_view(
+                "θ error (twin − recorded)",
+                [layout.line("/error/theta_rad", _THETA_ERROR)],
+                whole,
+            ),
+            layout.series_view(
+                "x error (twin − recorded)", [layout.line("/error/x_m", _X_ERROR)], whole
+            ),
+            row_shares=[3, 1, 1],
+        ),
+        rrb.Vertical(
+            *(
+                layout.series_view(
+                    f"{q.label}: recorded and twin",
+                    [run_line(root, name) for root in _COLORS],
+                    whole,
+                )
+                for name, q in quantities.items()
+            ),
+        ),
+        column_shares=[1, 1],
+        name="overlaid",
+    )
+    side_by_side = rrb.Grid(
+        *(
+            layout.series_view(f"{q.label} {root}", [run_line(root, name)], whole)
+            for name, q in quantities.items()
+            for root in _COLORS
+        ),
+        grid_columns=2,
+        name="side by side",
+    )
+    return layout.blueprint(rrb.Tabs(overlaid, side_by_side, active_tab=0), "time", replay=True)
 
 
 def _write_rerun(path: Path, recorded: Recording, replayed: Recording, plant: Plant) -> None:
     origin_rad, angle = angle_frame(recorded)
     with recording(path, _blueprint(angle)) as stream:
-        for root, series, color in (
-            ("recorded", recorded, _RECORDED_COLOR),
-            ("twin", replayed, _TWIN_COLOR),
-        ):
-            columns = {name: getattr(series, name) for name in SERIES}
+        for root, series in (("recorded", recorded), ("twin", replayed)):
+            columns = {name: getattr(series, name) for name in SERIES if name != "theta_rad"}
             columns[angle] = wrapped_difference(series.theta_rad, origin_rad)
             for name, values in columns.items():
                 known = np.isfinite(values)
                 if not known.any():
                     continue
-                stream.log(f"{root}/{name}", rr.SeriesLines(colors=color, names=root), static=True)
-                send_series(stream, f"{root}/{name}", "time", series.t_s[known], values[known])
+                send = send_angle if name == angle else send_series
+                send(stream, f"{root}/{name}", "time", series.t_s[known], values[known])
             log_rig_geometry(stream, f"rig/{root}", plant.model)
             shown = np.isfinite(series.x_m) & np.isfinite(series.theta_rad)
             send_rig_motion(
@@ -216,7 +259,7 @@ def _write_rerun(path: Path, recorded: Recording, replayed: Recording, plant: Pl
         both = ~recorded.missing & np.isfinite(replayed.x_m)
         t_s = recorded.t_s[both]
         theta_error = wrapped_difference(replayed.theta_rad, recorded.theta_rad)
-        send_series(stream, "error/theta_rad", "time", t_s, theta_error[both])
+        send_angle(stream, "error/theta_rad", "time", t_s, theta_error[both])
         send_series(stream, "error/x_m", "time", t_s, (replayed.x_m - recorded.x_m)[both])
 
 
@@ -232,22 +275,16 @@ def _plot(
     t = recorded.t_s
     twin_label = f"twin ({plant.name}, {mode} loop)"
     origin_rad, angle = angle_frame(recorded)
-    axes[0].plot(
-        t, wrapped_difference(recorded.theta_rad, origin_rad), color="k", lw=1.2, label="recorded"
-    )
-    axes[0].plot(
-        t,
-        wrapped_difference(replayed.theta_rad, origin_rad),
-        color="tab:orange",
-        lw=0.9,
-        label=twin_label,
-    )
+    recorded_angle = wrapped_difference(recorded.theta_rad, origin_rad)
+    replayed_angle = wrapped_difference(replayed.theta_rad, origin_rad)
+    axes[0].plot(*break_at_wrap(t, recorded_angle), color="k", lw=1.2, label="recorded")
+    axes[0].plot(*break_at_wrap(t, replayed_angle), color="tab:orange", lw=0.9, label=twin_label)
     axes[0].set_ylabel("θ − π [rad]" if origin_rad else "θ [rad]")
     axes[1].plot(t, 1e3 * recorded.x_m, color="k", lw=1.2, label="recorded")
     axes[1].plot(t, 1e3 * replayed.x_m, color="tab:orange", lw=0.9, label=twin_label)
     axes[1].set_ylabel("x [mm]")
     theta_error = wrapped_difference(replayed.theta_rad, recorded.theta_rad)
-    axes[2].plot(t, theta_error, color="tab:red", lw=0.8, label="θ error [rad]")
+    axes[2].plot(*break_at_wrap(t, theta_error), color="tab:red", lw=0.8, label="θ error [rad]")
     axes[2].set_ylabel("θ error [rad]")
     x_axis = axes[2].twinx()
     x_axis.plot(t, 1e3 * (replayed.x_m - recorded.x_m), color="tab:blue", lw=0.8, label="x error")

@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt
 from twin.figures import save_figure
 from twin.safeguard import Safeguard
 from twin.trial import UPRIGHT_RAD, Trial
+from twin.wrap import break_at_wrap
 
 
 def plot_trial(trial: Trial, path: Path, title: str, swing_up_time_s: float | None) -> None:
@@ -19,7 +20,7 @@ def plot_trial(trial: Trial, path: Path, title: str, swing_up_time_s: float | No
     axes[0].axhline(0.17, color="orange", linestyle=":", label="±x_safe")
     axes[0].axhline(-0.17, color="orange", linestyle=":")
     axes[0].set_ylabel("x [m]")
-    axes[1].plot(t, trial.theta_rad, label="θ")
+    axes[1].plot(*break_at_wrap(t, trial.theta_rad), label="θ")
     axes[1].axhspan(-UPRIGHT_RAD, UPRIGHT_RAD, color="green", alpha=0.15, label="upright band")
     axes[1].set_ylabel("θ [rad]")
     axes[2].step(t, trial.v_star_m_s, where="pre", label="v* applied")

@@ -23,6 +23,7 @@ from twin.can.bus_log import Recording, RecordingError, read_recording
 from twin.can.protocol import Mode
 from twin.figures import save_figure
 from twin.training_log import write_text_atomically
+from twin.wrap import break_at_wrap
 
 CSV_COLUMNS = Recording.FLOAT_SERIES + Recording.INT_SERIES + Recording.BOOL_SERIES
 
@@ -67,7 +68,7 @@ def plot_recording(recording: Recording, path: Path) -> None:
     t = recording.t_s
     axes[0].plot(t, 1e3 * recording.x_m, lw=0.8)
     axes[0].set_ylabel("x [mm]")
-    axes[1].plot(t, recording.theta_rad, lw=0.8)
+    axes[1].plot(*break_at_wrap(t, recording.theta_rad), lw=0.8)
     axes[1].set_ylabel("θ [rad] (0 upright)")
     axes[2].step(t, recording.v_star_applied_m_s, where="post", lw=0.8, label="applied v*")
     axes[2].step(t, recording.v_star_agent_m_s, where="post", lw=0.8, alpha=0.6, label="a·v_max")

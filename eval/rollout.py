@@ -6,7 +6,7 @@ The policy is a trained actor (a ``.safetensors`` path, or the name of one shipp
 ``models/policies/``) or a reference controller by name (``energy_lqr``). Writes into the
 output directory ``metrics.json`` (see ``eval.metrics``), ``timeseries.png`` (x, θ, v* and
 safeguard activity, like the report's Fig. timeseries) and ``rollout.rrd``, a rerun recording of
-the same series and a 3D view of cart and pole (``rerun rollout.rrd``).
+every series of the trial and a 3D view of cart and pole replaying it (``rerun rollout.rrd``).
 """
 
 from __future__ import annotations
@@ -16,18 +16,14 @@ import json
 import time
 from pathlib import Path
 
-import rerun.blueprint as rrb
-
 import twin
 from eval.metrics import trial_metrics
 from eval.plots import plot_trial
 from eval.policies import make_policy
-from twin.recording import log_rig_geometry, recording, send_rig_motion, send_series
+from twin import layout
+from twin.recording import recording, send_trial
 from twin.training_log import LOGS_DIR, write_text_atomically
 from twin.trial import Trial, run_trial
-
-SERIES = ("x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s", "a", "v_star_m_s", "reward")
-SERIES += ("region", "safeguard")
 
 
 def rollout(
@@ -43,19 +39,10 @@ def write_rollout(trial: Trial, metrics: dict, model: str | Path, out: Path, tit
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomically(out / "metrics.json", json.dumps(metrics, indent=1))
     plot_trial(trial, out / "timeseries.png", title, metrics["swing_up_time_s"])
-    blueprint = rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin="/rig", name="rig"),
-            rrb.Vertical(
-                *(rrb.TimeSeriesView(origin=f"/series/{n}", name=n) for n in SERIES[:6]),
-            ),
-        )
-    )
+    view = layout.trial_view("/series", "/rig", "time", title)
+    blueprint = layout.blueprint(view, "time", replay=True)
     with recording(out / "rollout.rrd", blueprint) as stream:
-        log_rig_geometry(stream, "rig", twin.models.load(model))
-        send_rig_motion(stream, "rig", "time", trial.t_s, trial.x_m, trial.theta_rad)
-        for name in SERIES:
-            send_series(stream, f"series/{name}", "time", trial.t_s, getattr(trial, name))
+        send_trial(stream, "series", "rig", "time", trial, twin.models.load(model))
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -29,7 +29,8 @@ def run_dir(tmp_path_factory):
 
 
 def test_a_can_run_writes_the_trainer_outputs_and_the_bus(run_dir):
-    names = ("config.json", "metrics.jsonl", "train.rrd", "actor.safetensors", "agent.safetensors")
+    names = ("config.json", "metrics.jsonl", "train.rrd", "trials.rrd")
+    names += ("actor.safetensors", "agent.safetensors")
     for name in (*names, "bus.blf", "bus.json"):
         assert (run_dir / name).is_file(), name
     assert sorted(p.name for p in run_dir.iterdir()) == sorted((*names, "bus.blf", "bus.json"))
@@ -51,28 +52,14 @@ def test_the_run_recording_holds_the_bus_series_beside_the_training_steps(run_di
             rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
             sim_time = batch.column("sim_time").to_numpy() / np.timedelta64(1, "s")
             times_s.setdefault(chunk.entity_path, []).extend(sim_time)
-    assert rows["/train/plant/theta_rad"] == 150
+    assert rows["/train/plant/x_m"] == 150
     ticks = rows["/can/dsp/mode"]
     assert ticks > 150
     assert all(rows[f"/can/{name}"] == ticks for name in TICK_SERIES)
     assert rows["/can/bus/load"] >= ticks // 50 and rows["/can/weights/transfer_s"] >= 1
     # One timeline: the start-up before the first actor is negative, the deployment after the end.
-    can_s, train_s = times_s["/can/dsp/mode"], times_s["/train/plant/theta_rad"]
+    can_s, train_s = times_s["/can/dsp/mode"], times_s["/train/plant/x_m"]
     assert min(can_s) < 0 < min(train_s) and max(can_s) > max(train_s) == pytest.approx(3.0)
-
-
-def test_the_blueprint_of_the_run_recording_has_a_tab_for_the_bus(run_dir):
-    reader = RrdReader(run_dir / "train.rrd")
-    (blueprint,) = reader.blueprints()
-    found = {"ContainerBlueprint:display_name": set(), "ViewBlueprint:space_origin": set()}
-    for chunk in reader.stream(store=blueprint):
-        batch = chunk.to_record_batch()
-        for column, values in found.items():
-            if column in batch.schema.names:
-                values.update(value for (value,) in batch.column(column).to_pylist())
-    assert {"training steps", "CAN bus"} <= found["ContainerBlueprint:display_name"]
-    groups = ("bus", "weights", "dsp", "ecd", "faults")
-    assert {f"/can/{group}" for group in groups} <= found["ViewBlueprint:space_origin"]
 
 
 def test_the_bus_log_is_marked_as_simulated_beside_it(run_dir):

@@ -31,6 +31,7 @@ def test_a_run_writes_every_output(run_dir):
         "config.json",
         "metrics.jsonl",
         "train.rrd",
+        "trials.rrd",
         "actor.safetensors",
         "agent.safetensors",
     ):
@@ -49,26 +50,42 @@ def test_a_run_writes_every_output(run_dir):
     assert line["eval"]["swing_up_time_s"] is None or line["eval"]["swing_up_time_s"] >= 0
 
 
-def test_the_recording_holds_the_logged_series(run_dir):
-    rows = {}
-    for chunk in RrdReader(run_dir / "train.rrd").stream():
+def logged_samples(path) -> dict[str, int]:
+    """Finite scalar samples per entity of a recording (θ's wrap breaks are NaN)."""
+    samples = {}
+    for chunk in RrdReader(path).stream():
         if chunk.is_static:
             continue
         batch = chunk.to_record_batch()
         if "Scalars:scalars" in batch.schema.names:
-            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + batch.num_rows
+            values = np.concatenate(batch.column("Scalars:scalars").to_numpy(zero_copy_only=False))
+            count = int(np.isfinite(values).sum())
+            samples[chunk.entity_path] = samples.get(chunk.entity_path, 0) + count
+    return samples
+
+
+def test_the_recordings_hold_the_logged_series(run_dir):
+    samples = logged_samples(run_dir / "train.rrd")
     for name in training_log.STEP_SERIES:
-        assert rows[f"/train/{name}"] == 300, name
-    assert rows["/minute/critic_loss"] == 1
-    assert rows["/eval/at_0006s/theta_rad"] == 101  # 2 s trial: reset + 100 steps
-    assert not [entity for entity in rows if entity.startswith("/can")]  # the CAN trainer's
+        assert samples[f"/train/{name}"] == 300, name
+    assert samples["/minute/critic_loss"] == 1
+    assert not [entity for entity in samples if entity.startswith(("/can", "/eval"))]
+    trials = logged_samples(run_dir / "trials.rrd")
+    assert trials["/eval/at_0006s/theta_rad"] == 101  # 2 s trial: reset + 100 steps
+    assert trials["/eval/at_0003s/x_m"] == 101
 
 
 def test_resume_continues_bit_identically(run_dir, tmp_path):
     resumed = tmp_path / "resumed"
     shutil.copytree(run_dir, resumed)
     shutil.rmtree(resumed / "checkpoints" / "step-0000300")
-    for name in ("actor.safetensors", "agent.safetensors", "train.rrd", "metrics.jsonl"):
+    for name in (
+        "actor.safetensors",
+        "agent.safetensors",
+        "train.rrd",
+        "trials.rrd",
+        "metrics.jsonl",
+    ):
         (resumed / name).unlink()
     train.main(["--resume", str(resumed), "--no-progress"])
     expected, found = (

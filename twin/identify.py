@@ -54,6 +54,7 @@ from twin.replay import (
     wrapped_difference,
 )
 from twin.training_log import LOGS_DIR, write_text_atomically
+from twin.wrap import break_at_wrap
 
 _BOUND_MARGIN = 0.1  # least distance of a start from the bounds, in typical sizes
 
@@ -429,15 +430,21 @@ def plot_report(
         name: wrapped_difference(series.theta_rad, np.pi)
         for name, series in (("recorded", recording), ("before", before), ("after", after))
     }
-    axes[0].plot(t, phi["recorded"], "k", lw=1.2, label="recorded")
+    axes[0].plot(*break_at_wrap(t, phi["recorded"]), "k", lw=1.2, label="recorded")
     axes[0].plot(
-        t, phi["before"], "tab:red", lw=0.8, alpha=0.8, label=f"{Path(str(model)).stem} (before)"
+        *break_at_wrap(t, phi["before"]),
+        "tab:red",
+        lw=0.8,
+        alpha=0.8,
+        label=f"{Path(str(model)).stem} (before)",
     )
-    axes[0].plot(t, phi["after"], "tab:green", lw=0.8, alpha=0.9, label="fitted (after)")
+    axes[0].plot(
+        *break_at_wrap(t, phi["after"]), "tab:green", lw=0.8, alpha=0.9, label="fitted (after)"
+    )
     axes[0].set_ylabel("θ − π [rad]")
     for name, color in (("before", "tab:red"), ("after", "tab:green")):
         error = wrapped_difference(phi[name], phi["recorded"])
-        axes[1].plot(t, error, color, lw=0.8, label=f"θ error {name}")
+        axes[1].plot(*break_at_wrap(t, error), color, lw=0.8, label=f"θ error {name}")
     axes[1].set_ylabel("θ error [rad]")
     axes[2].plot(t, 1e3 * recording.x_m, "k", lw=1.2, label="recorded")
     axes[2].plot(t, 1e3 * before.x_m, "tab:red", lw=0.8, label="before")

@@ -1,4 +1,5 @@
-"""Rerun recordings written atomically, and bulk logging of timeseries into them."""
+"""Rerun recordings written atomically, and bulk logging of timeseries, angles, the rig and
+whole trials into them (their views: ``twin.layout``)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,10 @@ import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+
+from twin.layout import TRIAL_QUANTITIES
+from twin.trial import Trial
+from twin.wrap import break_at_wrap
 
 APPLICATION_ID = "co3620_twin"
 
@@ -45,6 +50,34 @@ def send_series(
         indexes=[rr.TimeColumn(timeline, duration=np.asarray(times_s, dtype=np.float64))],
         columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)),
     )
+
+
+def send_angle(
+    stream: rr.RecordingStream,
+    entity: str,
+    timeline: str,
+    times_s: np.ndarray,
+    angle_rad: np.ndarray,
+) -> None:
+    """A wrapped angle in bulk, its line broken at the ±π wrap (``twin.wrap``)."""
+    send_series(stream, entity, timeline, *break_at_wrap(times_s, angle_rad))
+
+
+def send_trial(
+    stream: rr.RecordingStream,
+    series_root: str,
+    rig_root: str,
+    timeline: str,
+    trial: Trial,
+    model: mujoco.MjModel,
+) -> None:
+    """A ``twin.trial.Trial``: its series under ``series_root`` (θ broken at the wrap) and
+    the rig moving under ``rig_root``, as ``twin.layout.trial_view`` shows them."""
+    for name in TRIAL_QUANTITIES:
+        send = send_angle if name == "theta_rad" else send_series
+        send(stream, f"{series_root}/{name}", timeline, trial.t_s, getattr(trial, name))
+    log_rig_geometry(stream, rig_root, model)
+    send_rig_motion(stream, rig_root, timeline, trial.t_s, trial.x_m, trial.theta_rad)
 
 
 def log_rig_geometry(stream: rr.RecordingStream, entity: str, model: mujoco.MjModel) -> None:

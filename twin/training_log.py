@@ -1,11 +1,15 @@
 """What a training run records: per-step rows, per-minute metrics, and the files they go to.
 
 Per step: the series of ``STEP_SERIES`` on a simulated-time timeline. Per simulated minute: a
-line of ``metrics.jsonl``. Both, and the noise-free trials, go into the rerun recording
-``train.rrd``, which is rewritten whole (atomically) at every checkpoint from the run's arrays:
-one bulk ``send_columns`` call per series. A trainer adds series of its own to the recording,
-and the blueprint tabs that show them, through ``extra_series`` and ``extra_views`` (the CAN
-trainer's bus figures under /can; the direct trainer has none).
+line of ``metrics.jsonl``. Both go into the rerun recording ``train.rrd`` (timeline
+``sim_time``; tabs "per minute", the whole run, and "training steps", a trailing window), and
+the noise-free trials into ``trials.rrd`` (timeline ``trial_time``; a tab per trial, its rig
+replaying it): the viewer has one active timeline per recording, so trials, which have their
+own time, get a recording of their own. Both are rewritten whole (atomically) at every
+checkpoint from the run's arrays, one bulk ``send_columns`` call per series. A trainer adds
+series of its own to train.rrd, and the blueprint tabs that show them, through
+``extra_series`` and ``extra_views`` (the CAN trainer's bus figures under /can; the direct
+trainer has none).
 """
 
 from __future__ import annotations
@@ -20,7 +24,10 @@ from pathlib import Path
 import numpy as np
 import rerun.blueprint as rrb
 
-from twin.recording import recording, send_series
+import twin.models
+from twin import layout
+from twin.layout import Quantity
+from twin.recording import recording, send_angle, send_series, send_trial
 from twin.reward import Region
 from twin.safeguard import Safeguard, count_activations
 from twin.trial import UPRIGHT_RAD, Trial
@@ -42,19 +49,41 @@ STEP_SERIES = (
     "safeguard/angular_speed",
 )
 _COLUMN = {name: i for i, name in enumerate(STEP_SERIES)}
-#: Per-minute figures logged as series under /minute.
-MINUTE_SERIES = (
-    "mean_reward",
-    "upright_share",
-    "critic_loss",
-    "actor_loss",
-    "critic_lr",
-    "actor_lr",
-    "sigma",
-    "steps_per_s",
+#: What each per-step series measures.
+STEP_QUANTITIES = dict(
+    zip(
+        STEP_SERIES,
+        (
+            layout.X,
+            layout.THETA,
+            layout.V_HAT,
+            layout.OMEGA_HAT,
+            layout.A,
+            layout.V_STAR,
+            layout.REWARD,
+            layout.REGION,
+            layout.SAFEGUARD_POSITION,
+            layout.SAFEGUARD_ANGULAR_SPEED,
+        ),
+        strict=True,
+    )
 )
-#: Series of a trial logged under /eval/minute_NN.
-TRIAL_SERIES = ("x_m", "theta_rad", "v_star_m_s", "safeguard")
+#: The trailing window of the "training steps" tab [s]: a bring-down cycle, a trial's length.
+STEP_WINDOW_S = 20.0
+#: Per-minute figures logged as series under /minute, and what they measure.
+MINUTE_QUANTITIES = {
+    "mean_reward": Quantity("mean reward r̄", "1", (23, 190, 207)),
+    "upright_share": Quantity("upright share", "1", (44, 160, 44)),
+    "critic_loss": Quantity("critic loss", "1", (214, 39, 40)),
+    "actor_loss": Quantity("actor loss", "1", (148, 103, 189)),
+    "critic_lr": Quantity("critic learning rate", "1", (140, 86, 75)),
+    "actor_lr": Quantity("actor learning rate", "1", (227, 119, 194)),
+    "sigma": Quantity("exploration σ", "1", (255, 127, 14)),
+    "steps_per_s": Quantity("steps per wall-clock second", "1/s", (127, 127, 127)),
+}
+MINUTE_SERIES = tuple(MINUTE_QUANTITIES)
+#: The noise-free trials' swing-up times, beside the per-minute figures (NaN: none).
+SWING_UP = Quantity("noise-free trial's swing-up time", "s", (31, 119, 180))
 
 
 def step_row(observation, a: float, reward: float) -> list[float]:
@@ -131,42 +160,73 @@ def command_line(module: str, argv: list[str] | None) -> str:
 
 
 def write_outputs(out: Path, trainer) -> None:
-    """metrics.jsonl and train.rrd from everything the run has so far, the trainer's extras too."""
+    """metrics.jsonl, train.rrd and trials.rrd from everything the run has so far, the
+    trainer's extras too."""
     lines = "".join(json.dumps(line) + "\n" for line in trainer.minutes)
     write_text_atomically(out / "metrics.jsonl", lines)
     with recording(out / "train.rrd", _blueprint(trainer.extra_views())) as stream:
         steps = trainer.step
         t_s = (np.arange(steps) + 1) * trainer.control.dt_s
         for name, column in _COLUMN.items():
-            send_series(stream, f"train/{name}", "sim_time", t_s, trainer.history[:steps, column])
+            send = send_angle if name == "plant/theta_rad" else send_series
+            send(stream, f"train/{name}", "sim_time", t_s, trainer.history[:steps, column])
         minute_t_s = np.array([line["minute"] * 60 for line in trainer.minutes])
         for name in MINUTE_SERIES:
             values = [line[name] for line in trainer.minutes]
             send_series(stream, f"minute/{name}", "sim_time", minute_t_s, values)
-        for entry in trainer.trials:
-            trial: Trial = entry["series"]
-            for name in TRIAL_SERIES:
-                entity = f"eval/at_{round(entry['minute'] * 60):04d}s/{name}"
-                send_series(stream, entity, "trial_time", trial.t_s, getattr(trial, name))
+        swing_up_s = [
+            np.nan if t["swing_up_time_s"] is None else t["swing_up_time_s"] for t in trainer.trials
+        ]
+        trial_t_s = [entry["minute"] * 60 for entry in trainer.trials]
+        send_series(stream, "minute/trial_swing_up_s", "sim_time", trial_t_s, swing_up_s)
         for entity, times_s, values in trainer.extra_series():
             send_series(stream, entity, "sim_time", times_s, values)
+    if trainer.trials:
+        write_trials(out / "trials.rrd", trainer.trials, twin.models.load(trainer.config.model))
+
+
+def write_trials(path: Path, trials: list[dict], model) -> None:
+    """trials.rrd: one tab per noise-free trial, the viewer opening on the last (the final
+    actor's) with its rig replaying it."""
+    roots = [f"/eval/at_{round(entry['minute'] * 60):04d}s" for entry in trials]
+    views = [
+        layout.trial_view(root, f"{root}/rig", "trial_time", f"trial at {entry['minute']:g} min")
+        for root, entry in zip(roots, trials, strict=True)
+    ]
+    root = rrb.Tabs(*views, active_tab=len(views) - 1)
+    with recording(path, layout.blueprint(root, "trial_time", replay=True)) as stream:
+        for series_root, entry in zip(roots, trials, strict=True):
+            trial: Trial = entry["series"]
+            send_trial(stream, series_root, f"{series_root}/rig", "trial_time", trial, model)
 
 
 def _blueprint(extra_views: tuple[rrb.Container | rrb.View, ...]) -> rrb.Blueprint:
-    return rrb.Blueprint(
+    """Tab "per minute" (the whole run; the viewer opens on it), "training steps" (the last
+    STEP_WINDOW_S up to the cursor, which stands at the end) and the trainer's tabs."""
+    whole = layout.whole("sim_time")
+    steps = {name: q for name, q in STEP_QUANTITIES.items() if not name.startswith("safeguard/")}
+    safeguards = [
+        layout.line(f"/train/{name}", q)
+        for name, q in STEP_QUANTITIES.items()
+        if name.startswith("safeguard/")
+    ]
+    window = layout.trailing("sim_time", STEP_WINDOW_S)
+    return layout.blueprint(
         rrb.Tabs(
-            rrb.Vertical(
-                *(
-                    rrb.TimeSeriesView(origin=f"/train/{group}", name=group)
-                    for group in ("plant", "estimates", "command", "reward", "safeguard")
-                ),
-                name="training steps",
-            ),
             rrb.Grid(
-                *(rrb.TimeSeriesView(origin=f"/minute/{n}", name=n) for n in MINUTE_SERIES),
+                *layout.quantity_views("/minute", MINUTE_QUANTITIES, whole),
+                layout.quantity_view("/minute/trial_swing_up_s", SWING_UP, whole),
+                grid_columns=3,
                 name="per minute",
             ),
-            rrb.TimeSeriesView(origin="/eval", name="noise-free trials"),
+            rrb.Grid(
+                *layout.quantity_views("/train", steps, window),
+                layout.series_view("safeguards", safeguards, window),
+                grid_columns=3,
+                name="training steps",
+            ),
             *extra_views,
-        )
+            active_tab=0,
+        ),
+        "sim_time",
     )

@@ -42,7 +42,7 @@ import numpy as np
 import rerun.blueprint as rrb
 
 from agents.ddpg import DDPG
-from twin import training_log
+from twin import layout, training_log
 from twin.can.bus import SimulatedBus
 from twin.can.bus_log import metadata_path
 from twin.can.dsp import DSP, DSPConfig, Tick
@@ -54,6 +54,16 @@ from twin.train import TrainConfig, Trainer, write_config
 
 #: Per-tick series of train.rrd under /can.
 TICK_SERIES = ("dsp/actor_version", "dsp/compute_us", "dsp/mode", "faults/dropped", "ecd/lost")
+#: What each series of train.rrd under /can measures (the tab "CAN bus" shows them).
+CAN_QUANTITIES = {
+    "bus/load": layout.Quantity("bus load", "share of bus time", (31, 119, 180)),
+    "weights/transfer_s": layout.Quantity("weight transfer", "s", (255, 127, 14)),
+    "dsp/actor_version": layout.Quantity("DSP's actor version", "version", (44, 160, 44)),
+    "dsp/compute_us": layout.Quantity("DSP step compute time", "µs", (214, 39, 40)),
+    "dsp/mode": layout.Quantity("DSP mode", "0 stop, 1 train, 2 run, 3 excite", (148, 103, 189)),
+    "faults/dropped": layout.Quantity("frames dropped by faults", "frames", (140, 86, 75)),
+    "ecd/lost": layout.Quantity("transitions lost", "transitions", (127, 127, 127)),
+}
 _STALL_S = 60.0  # simulated time without a training step that counts as a broken link
 
 
@@ -210,12 +220,9 @@ class CanTrainer(Trainer):
         )
 
     def extra_views(self) -> tuple[rrb.Container]:
-        """A tab "CAN bus" with one time-series view per group of /can."""
-        views = (
-            rrb.TimeSeriesView(origin=f"/can/{group}", name=group)
-            for group in ("bus", "weights", "dsp", "ecd", "faults")
-        )
-        return (rrb.Vertical(*views, name="CAN bus"),)
+        """A tab "CAN bus" with one time-series view per series of /can, the whole run."""
+        views = layout.quantity_views("/can", CAN_QUANTITIES, layout.whole("sim_time"))
+        return (rrb.Grid(*views, grid_columns=2, name="CAN bus"),)
 
     def advance(self) -> None:
         """Control periods until one in train mode; that one is the training step."""
