@@ -41,6 +41,7 @@ class View:
     origin: str = "/"
     contents: list[str] = field(default_factory=list)
     time_ranges: dict[str, tuple] = field(default_factory=dict)
+    axis_range: tuple | None = None
     lines: dict[str, tuple[tuple[int, int, int], str]] = field(default_factory=dict)
 
 
@@ -105,6 +106,9 @@ def read_layout(path) -> Layout:
                     view.time_ranges[timeline] = tuple(
                         _boundary(bounds.field(end), i) for end in ("start", "end")
                     )
+            elif parts[2:] == ["TimeAxis"]:
+                bounds = columns["TimeAxis:view_range"][-1].values
+                view.axis_range = tuple(_boundary(bounds.field(end), 0) for end in ("start", "end"))
             elif "SeriesLines:colors" in last:
                 entity = "/" + "/".join(parts[4:-2])
                 (rgba,) = last["SeriesLines:colors"]
@@ -188,7 +192,9 @@ def test_every_series_view_opens_on_its_range_with_one_unit_fixed_colours_and_na
         series_views = [view for view in views if view.kind == "TimeSeries"]
         assert series_views, tab
         for view in series_views:
-            assert view.time_ranges == {timeline: ranges.get(tab, WHOLE)}, (tab, view.name)
+            expected = ranges.get(tab, WHOLE)
+            assert view.time_ranges == {timeline: expected}, (tab, view.name)
+            assert view.axis_range == expected, (tab, view.name)
             assert sorted(view.lines) == sorted(view.contents), view.name
             units = {_UNIT.search(name).group(1) for _, name in view.lines.values()}
             assert len(units) == 1 and view.name.endswith(f"[{units.pop()}]"), view.name

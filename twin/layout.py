@@ -102,8 +102,9 @@ def trailing(timeline: str, seconds: float) -> rrb.VisibleTimeRange:
 def series_view(
     title: str, lines: Sequence[Line], time_range: rrb.VisibleTimeRange
 ) -> rrb.TimeSeriesView:
-    """A time-series view "``title`` [unit]" of ``lines`` (all of that one unit) over
-    ``time_range``."""
+    """A time-series view "``title`` [unit]" of ``lines`` (all of that one unit), querying and
+    showing ``time_range`` (without the x axis's range the viewer shows ±30 s around the
+    cursor whatever the query holds)."""
     units = {each.unit for each in lines}
     if len(units) != 1:
         raise ValueError(f"view {title!r}: one unit per view, got {sorted(units)}")
@@ -114,6 +115,7 @@ def series_view(
             each.entity: rr.SeriesLines(colors=[each.color], names=[each.name]) for each in lines
         },
         time_ranges=time_range,
+        axis_x=rrb.TimeAxis(view_range=time_range.range),  # the query's range is also the zoom
     )
 
 
@@ -139,7 +141,7 @@ def rig_view(origin: str, name: str) -> rrb.Spatial3DView:
         name=name,
         eye_controls=rrb.EyeControls3D(
             kind="Orbital",
-            position=(0.0, -1.5, 0.05),
+            position=(0.0, -1.0, 0.05),
             look_target=(0.0, 0.0, 0.0),
             eye_up=(0, 0, 1),
         ),
