@@ -1,13 +1,14 @@
 """Screenshots of recordings as the viewer opens them, for the README: no clicks, no display.
 
-    python -m eval.screenshots RECORDING.rrd... [--out docs] [--wait-s 25]
+    python -m eval.screenshots RECORDING.rrd... [--out docs] [--wait-s 60]
 
 Each recording is served with ``rerun --serve-web`` on 127.0.0.1 and opened in headless
 Chromium (Debian's ``chromium``; WebGL through SwiftShader, since WebGPU finds no adapter
-there and the viewer falls back to WebGL2), driven over the DevTools protocol on a pipe; the
-page is captured after ``--wait-s`` seconds into ``OUT/<recording's name>.png``
-(``train.rrd`` → ``train.png``). Everything started is stopped again. For people
-refreshing the pictures; no test runs it.
+there and the viewer falls back to WebGL2), driven over the DevTools protocol on a pipe. The
+page is captured after ``--wait-s`` seconds (on a busy 2-core machine SwiftShader takes up to
+a minute to show a 30-minute run; before that the viewer shows its welcome page) into
+``OUT/<recording's name>.png`` (``train.rrd`` → ``train.png``). Everything started is
+stopped again. For people refreshing the pictures; no test runs it.
 """
 
 from __future__ import annotations
@@ -199,7 +200,9 @@ def main(argv: list[str] | None = None) -> list[Path]:
     parser.add_argument("--out", type=Path, default=Path("docs"), help="directory of the PNGs")
     parser.add_argument("--width", type=int, default=1600, help="window width [px]")
     parser.add_argument("--height", type=int, default=1000, help="window height [px]")
-    parser.add_argument("--wait-s", type=float, default=25.0, help="time to let the viewer load")
+    parser.add_argument(
+        "--wait-s", type=float, default=60.0, help="time to let the viewer load [s]"
+    )
     args = parser.parse_args(argv)
     for recording in args.recordings:
         if not recording.is_file():

@@ -18,8 +18,10 @@ from rerun.chunk import RrdReader
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from eval import compare, plots, rollout
+from eval import recording as eval_recording
 from eval.make_recording import SyntheticRig, make_recording, true_parameters
 from twin import identify, layout, train, training_log
+from twin.can.bus_log import Recording, RecordingInfo
 from twin.can.link import TICK_SERIES
 from twin.trial import Trial
 from twin.wrap import break_at_wrap
@@ -258,19 +260,29 @@ def test_recorded_theta_is_broken_at_the_wrap(outputs):
         assert _steps_over_pi(np.concatenate(values)) == 0, path
 
 
-def test_no_figure_draws_theta_across_the_wrap(tmp_path, monkeypatch):
-    """A spinning pole's θ in the trial figure: every drawn line stays off the wrap."""
+T_S = np.arange(0, 5, 0.02)
+SPINNING = np.remainder(8 * T_S + np.pi, 2 * np.pi) - np.pi  # a pole spinning 8 rad/s
+
+
+@pytest.mark.parametrize("figure", ("trial", "recording"))
+def test_no_figure_draws_theta_across_the_wrap(tmp_path, monkeypatch, figure):
+    """A spinning pole's θ in the trial figure (timeseries.png) and a recording's figure:
+    no drawn line jumps by more than π."""
     figures = []
-    monkeypatch.setattr(plots, "save_figure", lambda fig, path: figures.append(fig))
-    t_s = np.arange(0, 5, 0.02)
-    zeros = np.zeros_like(t_s)
-    spinning = np.remainder(8 * t_s + np.pi, 2 * np.pi) - np.pi
-    series = {name: zeros for name in Trial.SERIES} | {"t_s": t_s, "theta_rad": spinning}
-    trial = Trial(**series, hard_limit_hit=False)
-    plots.plot_trial(trial, tmp_path / "t.png", "spinning", None)
+    save = lambda fig, path: figures.append(fig)  # noqa: E731
+    if figure == "trial":
+        monkeypatch.setattr(plots, "save_figure", save)
+        zeros = np.zeros_like(T_S)
+        series = {name: zeros for name in Trial.SERIES} | {"t_s": T_S, "theta_rad": SPINNING}
+        plots.plot_trial(Trial(**series, hard_limit_hit=False), tmp_path / "t.png", "spin", None)
+    else:
+        monkeypatch.setattr(eval_recording, "save_figure", save)
+        info = RecordingInfo(source="spinning", synthetic=True)
+        recorded = Recording.build(info, T_S, x_m=np.zeros_like(T_S), theta_rad=SPINNING)
+        eval_recording.plot_recording(recorded, tmp_path / "r.png")
     (fig,) = figures
-    (theta,) = [ln for ln in fig.axes[1].get_lines() if ln.get_label() == "θ"]
-    assert _steps_over_pi(spinning) > 3
+    (theta,) = [line for line in fig.axes[1].get_lines() if len(line.get_xdata()) > 2]
+    assert _steps_over_pi(SPINNING) > 3
     assert _steps_over_pi(np.asarray(theta.get_ydata(), dtype=float)) == 0
     plt.close(fig)
 
