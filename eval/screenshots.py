@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import base64
+import fcntl
 import json
 import os
 import shutil
@@ -41,6 +42,10 @@ CHROMIUM_FLAGS = (
     "--disable-sync",
     "--remote-debugging-pipe",
 )
+
+
+def chromium_executable() -> str | None:
+    return shutil.which("chromium") or shutil.which("chromium-browser")
 
 
 def free_port() -> int:
@@ -75,18 +80,21 @@ class Chromium:
     (NUL-terminated JSON on file descriptors 3 and 4)."""
 
     def __init__(self, url: str, width: int, height: int):
+        executable = chromium_executable()
+        if executable is None:
+            raise FileNotFoundError("chromium is not installed (apt-get install chromium)")
         self.profile = tempfile.mkdtemp(prefix="screenshots-chromium-")
         commands_read, self._commands = os.pipe()
         self._events, events_write = os.pipe()
-        executable = shutil.which("chromium") or shutil.which("chromium-browser")
-        if executable is None:
-            raise FileNotFoundError("chromium is not installed (apt-get install chromium)")
         flags = [*CHROMIUM_FLAGS, f"--user-data-dir={self.profile}"]
         flags.append(f"--window-size={width},{height}")
 
-        def pipes_as_3_and_4():
-            os.dup2(commands_read, 3)
-            os.dup2(events_write, 4)
+        def pipes_as_3_and_4():  # via descriptors above both, whatever numbers the pipes got
+            commands, events = (
+                fcntl.fcntl(fd, fcntl.F_DUPFD, 10) for fd in (commands_read, events_write)
+            )
+            os.dup2(commands, 3)
+            os.dup2(events, 4)
 
         self.process = subprocess.Popen(
             [executable, *flags, url],
@@ -100,6 +108,14 @@ class Chromium:
         os.close(events_write)
         self._buffer = b""
         self._id = 0
+        try:
+            self._open_page(width, height)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open_page(self, width: int, height: int) -> None:
+        """Attach to the page Chromium opened and give it exactly ``width`` × ``height``."""
         targets = self.call("Target.getTargets")["targetInfos"]
         page = next(target for target in targets if target["type"] == "page")
         attached = self.call("Target.attachToTarget", targetId=page["targetId"], flatten=True)
@@ -175,19 +191,24 @@ def _wait_for_port(port: int, process: subprocess.Popen, timeout_s: float = 30.0
     raise TimeoutError(f"nothing listens on 127.0.0.1:{port} after {timeout_s} s")
 
 
-def _stop(process: subprocess.Popen) -> None:
+def _stop(process: subprocess.Popen, timeout_s: float = 10.0) -> None:
     """Stop ``process`` and its process group (started in a session of its own, so that the
     group is what it started: the rerun CLI wrapper and its viewer binary, or Chromium and
-    its helpers)."""
-    try:
-        os.killpg(process.pid, signal.SIGTERM)
-    except ProcessLookupError:
-        return
-    try:
-        process.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        process.wait()
+    its helpers), and wait until the group is gone (SIGKILL after ``timeout_s``)."""
+    group = process.pid
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(group, sig)
+        except ProcessLookupError:
+            break
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            process.poll()  # reaps the leader; the others are reaped by whoever adopts them
+            try:
+                os.killpg(group, 0)
+            except ProcessLookupError:
+                return
+            time.sleep(0.1)
 
 
 def main(argv: list[str] | None = None) -> list[Path]:
@@ -207,6 +228,8 @@ def main(argv: list[str] | None = None) -> list[Path]:
     for recording in args.recordings:
         if not recording.is_file():
             parser.error(f"no such recording: {recording}")
+    if chromium_executable() is None:
+        parser.error("chromium is not installed (apt-get install chromium)")
     args.out.mkdir(parents=True, exist_ok=True)
     written = []
     for recording in args.recordings:

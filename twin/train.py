@@ -6,8 +6,9 @@ One run of T_t = 30 simulated minutes (90,000 steps at 50 Hz) without resets: th
 keep the cart on the rail. If the hard limit |x| > x_max is hit anyway, the twin resets and the
 run counts it. Writes into ``logs/<run>/``: ``config.json``, ``metrics.jsonl`` (one line per
 simulated minute), periodic checkpoints (``checkpoints/step-NNNNNNN/``, the replay memory
-included, for ``--resume``), the final ``actor.safetensors`` and ``agent.safetensors``, and a
-rerun recording ``train.rrd`` (per-step series, per-minute figures, noise-free trials).
+included, for ``--resume``), the final ``actor.safetensors`` and ``agent.safetensors``, and
+rerun recordings ``train.rrd`` (per-step series, per-minute figures) and ``trials.rrd``
+(the noise-free trials; ``twin.training_log``).
 
 Departure from the rig, on by default (``--bring-down-after 0`` turns it off): once the pole
 has been upright for 20 s, the twin is reset to hanging rest, as a teacher would bring the

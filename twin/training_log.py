@@ -21,6 +21,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import rerun.blueprint as rrb
 
@@ -185,7 +186,7 @@ def write_outputs(out: Path, trainer) -> None:
         write_trials(out / "trials.rrd", trainer.trials, twin.models.load(trainer.config.model))
 
 
-def write_trials(path: Path, trials: list[dict], model) -> None:
+def write_trials(path: Path, trials: list[dict], model: mujoco.MjModel) -> None:
     """trials.rrd: one tab per noise-free trial, the viewer opening on the last (the final
     actor's) with its rig replaying it."""
     roots = [f"/eval/at_{round(entry['minute'] * 60):04d}s" for entry in trials]
