@@ -9,6 +9,7 @@ from __future__ import annotations
 import re
 import uuid
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -264,26 +265,34 @@ T_S = np.arange(0, 5, 0.02)
 SPINNING = np.remainder(8 * T_S + np.pi, 2 * np.pi) - np.pi  # a pole spinning 8 rad/s
 
 
-@pytest.mark.parametrize("figure", ("trial", "recording"))
+@pytest.mark.parametrize("figure", ("trial", "recording", "compare"))
 def test_no_figure_draws_theta_across_the_wrap(tmp_path, monkeypatch, figure):
-    """A spinning pole's θ in the trial figure (timeseries.png) and a recording's figure:
-    no drawn line jumps by more than π."""
+    """A spinning pole's θ in the trial figure (timeseries.png), a recording's figure and
+    compare.png: no drawn line of θ jumps by more than π."""
     figures = []
     save = lambda fig, path: figures.append(fig)  # noqa: E731
+    zeros = np.zeros_like(T_S)
+    info = RecordingInfo(source="spinning", synthetic=True)
+    spinning = Recording.build(info, T_S, x_m=zeros, theta_rad=SPINNING)
     if figure == "trial":
         monkeypatch.setattr(plots, "save_figure", save)
-        zeros = np.zeros_like(T_S)
         series = {name: zeros for name in Trial.SERIES} | {"t_s": T_S, "theta_rad": SPINNING}
         plots.plot_trial(Trial(**series, hard_limit_hit=False), tmp_path / "t.png", "spin", None)
-    else:
+        theta_axis = 1
+    elif figure == "recording":
         monkeypatch.setattr(eval_recording, "save_figure", save)
-        info = RecordingInfo(source="spinning", synthetic=True)
-        recorded = Recording.build(info, T_S, x_m=np.zeros_like(T_S), theta_rad=SPINNING)
-        eval_recording.plot_recording(recorded, tmp_path / "r.png")
+        eval_recording.plot_recording(spinning, tmp_path / "r.png")
+        theta_axis = 1
+    else:
+        monkeypatch.setattr(compare, "save_figure", save)
+        plant, error = SimpleNamespace(name="twin"), SimpleNamespace(summary=lambda: "")
+        compare._plot(tmp_path / "c.png", spinning, spinning, plant, error, "open")
+        theta_axis = 0
     (fig,) = figures
-    (theta,) = [line for line in fig.axes[1].get_lines() if len(line.get_xdata()) > 2]
-    assert _steps_over_pi(SPINNING) > 3
-    assert _steps_over_pi(np.asarray(theta.get_ydata(), dtype=float)) == 0
+    lines = [line for line in fig.axes[theta_axis].get_lines() if len(line.get_xdata()) > 2]
+    assert lines and _steps_over_pi(SPINNING) > 3
+    for line in lines:
+        assert _steps_over_pi(np.asarray(line.get_ydata(), dtype=float)) == 0, line.get_label()
     plt.close(fig)
 
 
