@@ -35,6 +35,10 @@ TRAINING_STATE = "training-state"
 _FORMAT_PREFIX = "co3620-agents/"
 
 
+class CheckpointError(ValueError):
+    """A file that is not a checkpoint of the kind asked for, or does not fit its config."""
+
+
 @dataclass(frozen=True)
 class Checkpoint:
     kind: str
@@ -95,7 +99,7 @@ def write(
 def read(path: str | os.PathLike[str], kinds: tuple[str, ...]) -> Checkpoint:
     """Read a checkpoint of one of `kinds`; every tensor's name and shape must match its config.
 
-    Raises ValueError naming the file and, for a mismatch, the tensor, the expected shape and
+    Raises CheckpointError naming the file and, for a mismatch, the tensor, the expected shape and
     the shape found.
     """
     where = os.fspath(path)
@@ -104,19 +108,19 @@ def read(path: str | os.PathLike[str], kinds: tuple[str, ...]) -> Checkpoint:
             metadata = file.metadata() or {}
             kind = metadata.get("format", "").removeprefix(_FORMAT_PREFIX)
             if kind not in kinds or "config" not in metadata:
-                raise ValueError(
+                raise CheckpointError(
                     f"{where}: expected a checkpoint of kind {' or '.join(kinds)}, "
                     f"found format {metadata.get('format')!r}"
                 )
             try:
                 config = DDPGConfig.from_json(metadata["config"])
             except (ValueError, TypeError) as error:
-                raise ValueError(f"{where}: invalid config metadata: {error}") from error
+                raise CheckpointError(f"{where}: invalid config metadata: {error}") from error
             found = {name: tuple(file.get_slice(name).get_shape()) for name in file.keys()}
             _check(where, expected_shapes(config, kind), found)
             tensors = {name: file.get_tensor(name) for name in found}
     except SafetensorError as error:
-        raise ValueError(f"{where}: not a readable safetensors file ({error})") from error
+        raise CheckpointError(f"{where}: not a readable safetensors file ({error})") from error
     state = json.loads(metadata["state"]) if "state" in metadata else {}
     return Checkpoint(kind, config, tensors, state)
 
@@ -126,11 +130,11 @@ def _check(
 ) -> None:
     for name, shape in expected.items():
         if name not in found:
-            raise ValueError(f"{where}: tensor {name!r} of shape {shape} is missing")
+            raise CheckpointError(f"{where}: tensor {name!r} of shape {shape} is missing")
         if tuple(found[name]) != shape:
-            raise ValueError(
+            raise CheckpointError(
                 f"{where}: tensor {name!r} has shape {tuple(found[name])}, expected {shape}"
             )
     unexpected = sorted(set(found) - set(expected))
     if unexpected:
-        raise ValueError(f"{where}: unexpected tensors {unexpected}")
+        raise CheckpointError(f"{where}: unexpected tensors {unexpected}")

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -39,6 +38,7 @@ from agents.policy import NumpyActor
 from twin.can.bus_log import Recording, RecordingError, read_recording, read_weight_sets
 from twin.can.protocol import Mode
 from twin.figures import save_figure
+from twin.files import timestamped_output, write_text_atomically
 from twin.recording import log_rig_geometry, recording, send_rig_motion, send_series
 from twin.replay import (
     Plant,
@@ -49,7 +49,6 @@ from twin.replay import (
     replay_open_loop,
     wrapped_difference,
 )
-from twin.training_log import LOGS_DIR, write_text_atomically
 
 #: Series drawn for both runs (those a replay leaves unknown are skipped for it).
 SERIES = ("theta_rad", "x_m", "v_star_applied_m_s", "v_hat_m_s", "omega_hat_rad_s", "a")
@@ -301,8 +300,7 @@ def main(argv: list[str] | None = None) -> dict:
         window_s=args.window_s,
         agent=agent,
     )
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    out = args.out or LOGS_DIR / f"compare-{args.recording.stem}-{Path(args.model).stem}-{stamp}"
+    out = args.out or timestamped_output("compare", args.recording.stem, Path(args.model).stem)
     metrics = write_comparison(out, recorded, replayed, plant, error, args.mode)
     print(f"{out}: {error.summary()}")
     return metrics

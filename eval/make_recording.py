@@ -30,9 +30,9 @@ DSP and the bus counted), which ``twin.can.bus_log.read_recording`` reads with t
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -56,10 +56,10 @@ from twin.can.faults import Faults, FaultyBus
 from twin.can.protocol import Format
 from twin.can.weights import WeightSender
 from twin.config import ControlConfig
+from twin.files import RECORDINGS_DIR, write_text_atomically, written_atomically
 from twin.sensors import Encoders
-from twin.training_log import LOGS_DIR, command_line, write_text_atomically
+from twin.training_log import command_line
 
-RECORDINGS_DIR = LOGS_DIR / "recordings"
 FORMATS = ("blf", "asc", "log", "trc", "csv")
 #: How the synthetic rig differs from the model: factors on the model's values, and the θ
 #: encoder offset and command latency it adds.
@@ -197,28 +197,22 @@ def make_recording(
     else:
         ecd = ActorDeployment(bus.attach(), params)
     node_buses = [dsp_bus, ecd.bus]
-    partials = [path.with_name(f".{path.stem}.partial{path.suffix}") for path in paths]
-    loggers = [can.Logger(partial) for partial in partials]
-    bus.listeners.extend(loggers)
-    try:
-        for k in range(int(round(seconds / control.dt_s))):
-            t_s = k * control.dt_s
-            bus.advance(t_s)
-            dsp.tick(t_s)
-            bus.advance(t_s + control.dt_s / 2)
-            ecd.poll(t_s + control.dt_s / 2)
-        bus.advance(seconds + control.dt_s)
-    except BaseException:
-        for logger, partial in zip(loggers, partials, strict=True):
-            logger.stop()
-            partial.unlink(missing_ok=True)
-        raise
-    finally:
-        for node_bus in node_buses:
-            node_bus.shutdown()
-    for logger, partial, path in zip(loggers, partials, paths, strict=True):
-        logger.stop()
-        os.replace(partial, path)
+    with contextlib.ExitStack() as files:
+        loggers = [can.Logger(files.enter_context(written_atomically(path))) for path in paths]
+        bus.listeners.extend(loggers)
+        try:
+            for k in range(int(round(seconds / control.dt_s))):
+                t_s = k * control.dt_s
+                bus.advance(t_s)
+                dsp.tick(t_s)
+                bus.advance(t_s + control.dt_s / 2)
+                ecd.poll(t_s + control.dt_s / 2)
+            bus.advance(seconds + control.dt_s)
+        finally:
+            for node_bus in node_buses:
+                node_bus.shutdown()
+            for logger in loggers:
+                logger.stop()
     metadata = {
         "synthetic": True,
         "made_by": command or "eval.make_recording.make_recording",

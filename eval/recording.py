@@ -22,7 +22,7 @@ import numpy as np
 from twin.can.bus_log import Recording, RecordingError, read_recording
 from twin.can.protocol import Mode
 from twin.figures import save_figure
-from twin.training_log import write_text_atomically
+from twin.files import write_text_atomically
 
 CSV_COLUMNS = Recording.FLOAT_SERIES + Recording.INT_SERIES + Recording.BOOL_SERIES
 

@@ -17,8 +17,8 @@ import numpy as np
 
 from twin.config import ControlConfig
 from twin.figures import save_figure
+from twin.files import LOGS_DIR
 from twin.reward import reward
-from twin.training_log import LOGS_DIR
 
 
 def reward_grid(config: ControlConfig, n_theta: int = 241, n_omega: int = 201):

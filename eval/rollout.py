@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import rerun.blueprint as rrb
@@ -22,8 +21,8 @@ import twin
 from eval.metrics import trial_metrics
 from eval.plots import plot_trial
 from eval.policies import make_policy
+from twin.files import timestamped_output, write_text_atomically
 from twin.recording import log_rig_geometry, recording, send_rig_motion, send_series
-from twin.training_log import LOGS_DIR, write_text_atomically
 from twin.trial import Trial, run_trial
 
 SERIES = ("x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s", "a", "v_star_m_s", "reward")
@@ -73,8 +72,7 @@ def main(argv: list[str] | None = None) -> dict:
     trial, metrics = rollout(args.policy, args.model, seconds=args.seconds, x_ref_m=args.x_ref)
     run = {"policy": str(args.policy), "model": str(args.model), "x_ref_m": args.x_ref}
     metrics = run | metrics
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    out = args.out or LOGS_DIR / f"rollout-{Path(args.policy).stem}-{Path(args.model).stem}-{stamp}"
+    out = args.out or timestamped_output("rollout", Path(args.policy).stem, Path(args.model).stem)
     write_rollout(trial, metrics, args.model, out, f"{args.policy} on {args.model}")
     held = "held" if metrics["held"] else "not held"
     print(f"{out}: swing-up {metrics['swing_up_time_s']} s ({held})")

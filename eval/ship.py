@@ -12,15 +12,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import shutil
 from pathlib import Path
 
 from agents.config import DDPGConfig
 from eval.policies import POLICIES_DIR
 from eval.rollout import rollout
+from twin.files import write_text_atomically, written_atomically
 from twin.train import TrainConfig
-from twin.training_log import write_text_atomically
 
 #: TrainConfig fields and the twin.train options that set them.
 _OPTIONS = {
@@ -53,9 +52,8 @@ def ship(run: Path, name: str, seconds: float = 20.0) -> dict:
     config = json.loads((run / "config.json").read_text())
     POLICIES_DIR.mkdir(parents=True, exist_ok=True)
     target = POLICIES_DIR / f"{name}.safetensors"
-    partial = target.with_name(f".{target.name}.partial")
-    shutil.copyfile(run / "actor.safetensors", partial)
-    os.replace(partial, target)
+    with written_atomically(target) as partial:
+        shutil.copyfile(run / "actor.safetensors", partial)
     _, metrics = rollout(target, config["train"]["model"], seconds=seconds)
     card = {
         "command": train_command(config),

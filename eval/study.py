@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from twin import train
 from twin.figures import save_figure
-from twin.training_log import LOGS_DIR, write_text_atomically
+from twin.files import LOGS_DIR, write_text_atomically
 
 DEFAULT_OUT = LOGS_DIR / "study"
 

@@ -46,6 +46,7 @@ from twin import models
 from twin.can.bus_log import Recording, read_recording
 from twin.config import ControlConfig
 from twin.figures import save_figure
+from twin.files import timestamped_output, write_text_atomically
 from twin.replay import (
     Plant,
     load_plant,
@@ -53,7 +54,6 @@ from twin.replay import (
     replay_open_loop,
     wrapped_difference,
 )
-from twin.training_log import LOGS_DIR, write_text_atomically
 
 _BOUND_MARGIN = 0.1  # least distance of a start from the bounds, in typical sizes
 
@@ -535,8 +535,7 @@ def main(argv: list[str] | None = None) -> dict:
     summary["fitted_model"] = str(
         write_model(args.model, result.values, out, [str(p) for p in args.recordings])
     )
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    report_dir = args.report_dir or LOGS_DIR / f"identify-{out.stem}-{stamp}"
+    report_dir = args.report_dir or timestamped_output("identify", out.stem)
     report_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomically(report_dir / "identify.json", json.dumps(summary, indent=1))
     plot_report(recordings, args.model, result, summary, report_dir / "identify.png")

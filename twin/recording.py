@@ -5,12 +5,13 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Iterator
-from pathlib import Path
 
 import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+
+from twin.files import written_atomically
 
 APPLICATION_ID = "co3620_twin"
 
@@ -18,18 +19,13 @@ APPLICATION_ID = "co3620_twin"
 @contextlib.contextmanager
 def recording(path: str | os.PathLike, blueprint: rrb.Blueprint) -> Iterator[rr.RecordingStream]:
     """A recording stream saved to ``path``: written to a temporary file, renamed when complete."""
-    path = Path(path)
-    partial = path.with_name(path.name + ".partial")
-    stream = rr.RecordingStream(application_id=APPLICATION_ID)
-    stream.save(partial, default_blueprint=blueprint)
-    try:
-        yield stream
-    except BaseException:
-        stream.disconnect()
-        partial.unlink(missing_ok=True)
-        raise
-    stream.disconnect()  # flushes and writes the footer
-    os.replace(partial, path)
+    with written_atomically(path) as partial:
+        stream = rr.RecordingStream(application_id=APPLICATION_ID)
+        stream.save(partial, default_blueprint=blueprint)
+        try:
+            yield stream
+        finally:
+            stream.disconnect()  # flushes and writes the footer
 
 
 def send_series(

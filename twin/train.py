@@ -20,9 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import shutil
-import tempfile
 import time
 import typing
 from collections.abc import Iterable
@@ -42,8 +40,8 @@ from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 from twin.can.faults import Faults
 from twin.config import ControlConfig
+from twin.files import timestamped_output, write_text_atomically, written_atomically
 from twin.snapshot import get_env_state, set_env_state
-from twin.training_log import LOGS_DIR
 from twin.trial import BringDown, run_trial, swing_up_time_s
 
 if typing.TYPE_CHECKING:
@@ -202,8 +200,6 @@ class Trainer:
         """checkpoints/step-NNNNNNN/: agent state + trainer state, written as a whole or not."""
         checkpoints = out / "checkpoints"
         checkpoints.mkdir(parents=True, exist_ok=True)
-        partial = Path(tempfile.mkdtemp(dir=checkpoints, prefix=".partial-"))
-        self.agent.save_training_state(partial / "agent.safetensors")
         arrays = {f"env.{k}": v for k, v in get_env_state(self.env).items()}
         arrays["history"] = self.history
         arrays |= {f"trial.{i}": training_log.trial_array(t) for i, t in enumerate(self.trials)}
@@ -216,13 +212,11 @@ class Trainer:
             "losses": self._losses.tolist(),
             "updates": self._updates,
         }
-        save_file(arrays, partial / "trainer.safetensors", metadata={"state": json.dumps(state)})
-        for path in (partial, *partial.iterdir()):  # mkdtemp and safetensors make them private
-            os.chmod(path, 0o755 if path.is_dir() else 0o644)
-        final = checkpoints / f"step-{self.step:07d}"
-        if final.exists():
-            shutil.rmtree(final)
-        os.replace(partial, final)
+        with written_atomically(checkpoints / f"step-{self.step:07d}") as partial:
+            partial.mkdir()
+            self.agent.save_training_state(partial / "agent.safetensors")
+            metadata = {"state": json.dumps(state)}
+            save_file(arrays, partial / "trainer.safetensors", metadata=metadata)
         for old in sorted(checkpoints.glob("step-*"))[:-2]:  # keep the last two
             shutil.rmtree(old)
 
@@ -266,7 +260,7 @@ def write_config(out: Path, config: TrainConfig, agent: DDPGConfig, control: Con
         },
         indent=2,
     )
-    training_log.write_text_atomically(out / "config.json", text)
+    write_text_atomically(out / "config.json", text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -380,8 +374,7 @@ def main(argv: list[str] | None = None) -> Path:
             config, agent_config, link = _configs(args, control)
         except (ValueError, FileNotFoundError) as error:
             parser.error(str(error))
-        stamp = time.strftime("%Y%m%d-%H%M%S")
-        out = args.out or LOGS_DIR / f"{Path(config.model).stem}-seed{config.seed}-{stamp}"
+        out = args.out or timestamped_output(Path(config.model).stem, f"seed{config.seed}")
         out.mkdir(parents=True, exist_ok=True)
         write_config(out, config, agent_config, control)
         if link is not None:

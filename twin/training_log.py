@@ -11,23 +11,19 @@ trainer's bus figures under /can; the direct trainer has none).
 from __future__ import annotations
 
 import json
-import os
 import shlex
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import rerun.blueprint as rrb
 
+from twin.files import write_text_atomically
 from twin.recording import recording, send_series
 from twin.reward import Region
 from twin.safeguard import Safeguard, count_activations
 from twin.trial import UPRIGHT_RAD, Trial
 
-#: Where runs and tools write their outputs, relative to where they are started (as the
-#: README's commands do).
-LOGS_DIR = Path("logs")
 #: Per-step series: entity path under /train -> column of the history.
 STEP_SERIES = (
     "plant/x_m",
@@ -114,14 +110,6 @@ def trial_array(entry: dict) -> np.ndarray:
 
 def trial_from_array(array: np.ndarray, entry: dict) -> Trial:
     return Trial(*array, hard_limit_hit=entry["hard_limit_hit"])
-
-
-def write_text_atomically(path: Path, text: str) -> None:
-    descriptor, partial = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(descriptor, "w") as f:
-        f.write(text)
-    os.chmod(partial, 0o644)
-    os.replace(partial, path)
 
 
 def command_line(module: str, argv: list[str] | None) -> str:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -35,8 +34,14 @@ from twin.can import protocol
 from twin.can.bus_log import metadata_path
 from twin.can.protocol import FrameError, Mode
 from twin.config import ControlConfig
+from twin.files import (
+    RECORDINGS_DIR,
+    timestamped_output,
+    write_text_atomically,
+    written_atomically,
+)
 from twin.identify import Excitation
-from twin.training_log import LOGS_DIR, command_line, write_text_atomically
+from twin.training_log import command_line
 
 _MEASURED_ID = protocol.DATABASE.get_message_by_name("DspMeasured").frame_id
 #: Without a DspMeasured for this long the CLI gives up: no DSP on the bus.
@@ -129,25 +134,19 @@ def main(argv: list[str] | None = None) -> Path:
     args = parser.parse_args(argv)
     excitation = Excitation(**dict(args.excitation))
     commands_m_s = excitation.commands(ControlConfig().dt_s)
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    out = args.out or LOGS_DIR / "recordings" / f"excite-{stamp}.blf"
+    out = args.out or timestamped_output("excite", suffix=".blf", under=RECORDINGS_DIR)
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(f".{out.stem}.partial{out.suffix}")
     print(f"excitation of {len(commands_m_s) * ControlConfig().dt_s:g} s on {args.channel}")
     try:
         bus = can.Bus(interface=args.interface, channel=args.channel, receive_own_messages=True)
     except (can.CanError, OSError, ValueError) as error:
         parser.error(f"cannot open the {args.interface} bus {args.channel!r}: {error}")
-    with bus:
+    with bus, written_atomically(out) as partial:
         logger = can.Logger(partial)
         try:
             exciter = run(bus, commands_m_s, tap=logger.on_message_received)
-        except BaseException:
+        finally:
             logger.stop()
-            partial.unlink(missing_ok=True)
-            raise
-        logger.stop()
-    os.replace(partial, out)
     metadata = {
         "synthetic": args.interface == "virtual",  # a virtual bus has only emulated DSPs
         "made_by": command_line("twin.can.excite", argv),

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -50,6 +49,7 @@ from twin.can.ecd import ECD, ECDConfig
 from twin.can.faults import Faults, FaultyBus
 from twin.can.protocol import BOOT_MODULO, Mode
 from twin.config import ControlConfig
+from twin.files import write_text_atomically, written_atomically
 from twin.train import TrainConfig, Trainer, write_config
 
 #: Per-tick series of train.rrd under /can.
@@ -180,16 +180,15 @@ class CanTrainer(Trainer):
             epoch_s=time.time(),
             realtime=self.realtime,
         )
-        partial = out / ".bus.partial.blf"
-        logger = can.Logger(partial)
-        self.link.bus.listeners.append(logger)
-        try:
-            super().run(out, progress)
-            self._deploy()
-        finally:
-            logger.stop()
-            self.link.close()
-        os.replace(partial, out / "bus.blf")
+        with written_atomically(out / "bus.blf") as partial:
+            logger = can.Logger(partial)
+            self.link.bus.listeners.append(logger)
+            try:
+                super().run(out, progress)
+                self._deploy()
+            finally:
+                logger.stop()
+                self.link.close()
         training_log.write_outputs(out, self)  # with the final actor's deployment
 
     def extra_series(self) -> Iterator[tuple[str, np.ndarray, np.ndarray]]:
@@ -304,7 +303,7 @@ class CanTrainer(Trainer):
             write_config(out, self.config, self.agent.config, self.control)
         saved = json.loads(path.read_text())
         saved["link"] = dataclasses.asdict(self.link_config)
-        training_log.write_text_atomically(path, json.dumps(saved, indent=2))
+        write_text_atomically(path, json.dumps(saved, indent=2))
 
     def _write_bus_metadata(self, out: Path) -> None:
         """bus.json: bus.blf is made by the twin, not recorded on the rig, and how."""
@@ -317,7 +316,7 @@ class CanTrainer(Trainer):
             "files": ["bus.blf"],
         }
         path = metadata_path(out / "bus.blf")
-        training_log.write_text_atomically(path, json.dumps(metadata, indent=1))
+        write_text_atomically(path, json.dumps(metadata, indent=1))
 
 
 def _transfer_durations(accepted: list[tuple[int, float, float]]) -> list[float]:
