@@ -69,10 +69,15 @@ def benchmark_updates(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.bench", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--updates", type=int, default=2000, help="updates per timing")
     parser.add_argument("--repeats", type=int, default=3, help="timings, the best counts")
     args = parser.parse_args(argv)
+    for option in ("updates", "repeats"):  # agents do not import twin.cli: argparse's own error
+        if getattr(args, option) < 1:
+            parser.error(f"argument --{option}: must be an int > 0, got {getattr(args, option)}")
     benchmark_updates(args.updates, args.repeats)
 
 

@@ -17,6 +17,7 @@ frame (what a reader without the vectorised decoding does), and the reader's pea
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import tempfile
 import time
 import tracemalloc
@@ -27,6 +28,7 @@ import numpy as np
 
 import twin
 from twin.can import protocol
+from twin.cli import InputError, positive, user_errors_reported
 
 
 def steps_per_second(env, steps: int, repeats: int, seed: int = 0) -> float:
@@ -63,10 +65,11 @@ def bench_env(steps: int, repeats: int) -> dict[str, float]:
 
 
 def bench_train(minutes: float, sb3_steps: int, model: str) -> dict[str, float]:
-    import tempfile
-
     from twin import train
 
+    twin.models.load(model)  # a model or a missing extra fails here, not after the training
+    if importlib.util.find_spec("stable_baselines3") is None:
+        raise InputError("the baseline needs Stable-Baselines3: pip install -e '.[bench]'")
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
         train.main(["--model", model, "--minutes", str(minutes), "--out", out, "--no-progress"])
@@ -149,6 +152,8 @@ def bench_recording(minutes: float) -> dict[str, float]:
     from twin.can.bus_log import read_recording
 
     steps = round(minutes * 60 / 0.02)
+    if steps < 1:
+        raise InputError(f"{minutes:g} min of traffic hold no control step (20 ms)")
     with tempfile.TemporaryDirectory() as out:
         path = Path(out) / "traffic.blf"
         frames = write_traffic(path, steps)
@@ -182,21 +187,32 @@ def main(argv: list[str] | None = None) -> None:
     )
     sub = parser.add_subparsers(dest="what", required=True)
     env = sub.add_parser("env", help="control steps/s of the twin vs dm_control cartpole")
-    env.add_argument("--steps", type=int, default=20_000, help="steps per timing (default 20000)")
-    env.add_argument("--repeats", type=int, default=3, help="timings, best is kept (default 3)")
+    env.add_argument(
+        "--steps", type=positive(int), default=20_000, help="steps per timing (default 20000)"
+    )
+    env.add_argument(
+        "--repeats", type=positive(int), default=3, help="timings, best is kept (default 3)"
+    )
     train = sub.add_parser("train", help="training steps/s of twin.train vs SB3 DDPG")
-    train.add_argument("--minutes", type=float, default=2.0, help="simulated minutes (default 2)")
-    train.add_argument("--sb3-steps", type=int, default=2000, help="SB3 steps timed (default 2000)")
+    train.add_argument(
+        "--minutes", type=positive(float), default=2.0, help="simulated minutes (default 2)"
+    )
+    train.add_argument(
+        "--sb3-steps", type=positive(int), default=2000, help="SB3 steps timed (default 2000)"
+    )
     train.add_argument("--model", default="long_rod", help="model (default long_rod)")
     recording = sub.add_parser("recording", help="reading an hour's CAN log vs frame by frame")
-    recording.add_argument("--minutes", type=float, default=60.0, help="of traffic (default 60)")
+    recording.add_argument(
+        "--minutes", type=positive(float), default=60.0, help="of traffic (default 60)"
+    )
     args = parser.parse_args(argv)
-    if args.what == "env":
-        bench_env(args.steps, args.repeats)
-    elif args.what == "train":
-        bench_train(args.minutes, args.sb3_steps, args.model)
-    else:
-        bench_recording(args.minutes)
+    with user_errors_reported(parser):
+        if args.what == "env":
+            bench_env(args.steps, args.repeats)
+        elif args.what == "train":
+            bench_train(args.minutes, args.sb3_steps, args.model)
+        else:
+            bench_recording(args.minutes)
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ import twin
 from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.dense import join_named
-from eval.policies import POLICIES_DIR
+from eval.policies import actor_file, check_fits_the_twin
 from twin import identify
 from twin.can import protocol
 from twin.can.bus import SimulatedBus
@@ -55,6 +55,7 @@ from twin.can.excite import Exciter
 from twin.can.faults import Faults, FaultyBus
 from twin.can.protocol import Format
 from twin.can.weights import WeightSender
+from twin.cli import number, positive, user_errors_reported
 from twin.config import ControlConfig
 from twin.files import RECORDINGS_DIR, write_text_atomically, written_atomically
 from twin.sensors import Encoders
@@ -143,11 +144,10 @@ class ActorDeployment:
 def read_actor(policy: str | Path) -> tuple[np.ndarray, DDPGConfig]:
     """An actor's flat parameters (the weight image's order: P0, b0, P1, b1, …) and the
     configuration it was trained with, from a shipped name or a ``.safetensors`` file."""
-    path = Path(policy)
-    if path.suffix != ".safetensors":
-        path = POLICIES_DIR / f"{policy}.safetensors"
+    path = actor_file(policy)
     kinds = (checkpoint.ACTOR, checkpoint.AGENT, checkpoint.TRAINING_STATE)
     actor = checkpoint.read(path, kinds)
+    check_fits_the_twin(path, actor.config.obs_dim)
     params = join_named("actor", actor.config.actor_sizes, actor.tensors)
     return params.astype(np.float32), actor.config
 
@@ -257,16 +257,31 @@ def main(argv: list[str] | None = None) -> dict:
         "--policy", default="long_rod", help="policy experiment: shipped actor or path"
     )
     parser.add_argument(
-        "--seconds", type=float, help="default: one excitation (identification), 30 s (policy)"
+        "--seconds",
+        type=positive(float),
+        help="default: one excitation (identification), 30 s (policy)",
     )
     parser.add_argument("--formats", nargs="+", choices=FORMATS, default=["blf", "asc", "log"])
     parser.add_argument(
         "--out", type=Path, default=RECORDINGS_DIR, help=f"directory (default {RECORDINGS_DIR})"
     )
-    parser.add_argument("--seed", type=int, default=0, help="sensor noise and faults")
+    parser.add_argument(
+        "--seed", type=number(int, at_least=0), default=0, help="sensor noise and faults"
+    )
     parser.add_argument("--nominal", action="store_true", help="the unmodified twin, no noise")
-    parser.add_argument("--drop", type=float, default=0.0, help="share of the DSP's frames lost")
+    parser.add_argument(
+        "--drop",
+        type=number(float, at_least=0, below=1),
+        default=0.0,
+        help="share of the DSP's frames lost",
+    )
     args = parser.parse_args(argv)
+    with user_errors_reported(parser):
+        return _make_recordings(args, command_line("eval.make_recording", argv))
+
+
+def _make_recordings(args: argparse.Namespace, command: str) -> dict:
+    """The tool's body: the recordings its options ask for."""
     control = ControlConfig()
     seconds = args.seconds
     if seconds is None:
@@ -291,7 +306,7 @@ def main(argv: list[str] | None = None) -> dict:
         policy=args.policy,
         drop=args.drop,
         control=control,
-        command=command_line("eval.make_recording", argv),
+        command=command,
     )
     load = 100 * metadata["bus_load"]
     print(

@@ -15,6 +15,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from twin.cli import user_errors_reported
 from twin.config import ControlConfig
 from twin.figures import save_figure
 from twin.files import LOGS_DIR
@@ -67,8 +68,9 @@ def main(argv: list[str] | None = None) -> Path:
     parser = argparse.ArgumentParser(prog="python -m eval.reward_map", description=__doc__)
     parser.add_argument("--out", type=Path, default=LOGS_DIR / "reward_map.png")
     args = parser.parse_args(argv)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    plot_reward_map(args.out)
+    with user_errors_reported(parser):
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        plot_reward_map(args.out)
     print(args.out)
     return args.out
 

@@ -21,6 +21,7 @@ import twin
 from eval.metrics import trial_metrics
 from eval.plots import plot_trial
 from eval.policies import make_policy
+from twin.cli import positive, user_errors_reported
 from twin.files import timestamped_output, write_text_atomically
 from twin.recording import log_rig_geometry, recording, send_rig_motion, send_series
 from twin.trial import Trial, run_trial
@@ -65,15 +66,18 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--policy", required=True, help="actor path, shipped actor or reference")
     parser.add_argument("--model", default="long_rod", help="model name or MJCF path")
-    parser.add_argument("--seconds", type=float, default=20.0, help="trial length")
+    parser.add_argument("--seconds", type=positive(float), default=20.0, help="trial length")
     parser.add_argument("--x-ref", type=float, default=0.0, help="cart reference x_ref [m]")
     parser.add_argument("--out", type=Path, help="output directory (default logs/rollout-...)")
     args = parser.parse_args(argv)
-    trial, metrics = rollout(args.policy, args.model, seconds=args.seconds, x_ref_m=args.x_ref)
-    run = {"policy": str(args.policy), "model": str(args.model), "x_ref_m": args.x_ref}
-    metrics = run | metrics
-    out = args.out or timestamped_output("rollout", Path(args.policy).stem, Path(args.model).stem)
-    write_rollout(trial, metrics, args.model, out, f"{args.policy} on {args.model}")
+    with user_errors_reported(parser):
+        trial, metrics = rollout(args.policy, args.model, seconds=args.seconds, x_ref_m=args.x_ref)
+        run = {"policy": str(args.policy), "model": str(args.model), "x_ref_m": args.x_ref}
+        metrics = run | metrics
+        out = args.out or timestamped_output(
+            "rollout", Path(args.policy).stem, Path(args.model).stem
+        )
+        write_rollout(trial, metrics, args.model, out, f"{args.policy} on {args.model}")
     held = "held" if metrics["held"] else "not held"
     print(f"{out}: swing-up {metrics['swing_up_time_s']} s ({held})")
     return metrics

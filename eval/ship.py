@@ -12,12 +12,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import re
 import shutil
 from pathlib import Path
 
 from agents.config import DDPGConfig
 from eval.policies import POLICIES_DIR
+from eval.reference import REFERENCE_CONTROLLERS
 from eval.rollout import rollout
+from twin.cli import InputError, user_errors_reported
 from twin.files import write_text_atomically, written_atomically
 from twin.train import TrainConfig
 
@@ -31,6 +34,8 @@ _OPTIONS = {
     "checkpoint_every_minutes": "--checkpoint-every",
     "bring_down_after_upright_s": "--bring-down-after",
 }
+#: What a finished run folder holds that shipping needs (``python -m twin.train`` writes them).
+RUN_FILES = ("config.json", "actor.safetensors")
 
 
 def train_command(config: dict) -> str:
@@ -48,13 +53,47 @@ def train_command(config: dict) -> str:
     return " ".join(words)
 
 
+def run_config(run: Path) -> dict:
+    """The config.json of a finished twin.train run; a folder that is not one is an error
+    naming what it lacks."""
+    if not run.is_dir():
+        raise InputError(f"{run}: no such run folder")
+    missing = [name for name in RUN_FILES if not (run / name).is_file()]
+    if missing:
+        raise InputError(
+            f"{run} is not a finished twin.train run: it has no {' and no '.join(missing)} "
+            f"(a run folder holds {', '.join(RUN_FILES)})"
+        )
+    try:
+        config = json.loads((run / "config.json").read_text())
+        TrainConfig(**config["train"])
+        DDPGConfig(**config["agent"])
+    except (KeyError, TypeError, ValueError) as error:
+        raise InputError(
+            f"{run / 'config.json'} is not a twin.train run's config ({type(error).__name__}: "
+            f"{error})"
+        ) from None
+    return config
+
+
+def policy_name(text: str) -> str:
+    """An argparse ``type=`` for a shipped policy's name: a file name in models/policies/ that
+    no reference controller shadows."""
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", text) or text in REFERENCE_CONTROLLERS:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a policy name: letters, digits, '_', '-' and '.', not a path, "
+            f"and none of the reference controllers ({', '.join(REFERENCE_CONTROLLERS)})"
+        )
+    return text
+
+
 def ship(run: Path, name: str, seconds: float = 20.0) -> dict:
-    config = json.loads((run / "config.json").read_text())
+    config = run_config(run)
+    # The rollout first: an actor that does not load or run is not shipped.
+    _, metrics = rollout(run / "actor.safetensors", config["train"]["model"], seconds=seconds)
     POLICIES_DIR.mkdir(parents=True, exist_ok=True)
-    target = POLICIES_DIR / f"{name}.safetensors"
-    with written_atomically(target) as partial:
+    with written_atomically(POLICIES_DIR / f"{name}.safetensors") as partial:
         shutil.copyfile(run / "actor.safetensors", partial)
-    _, metrics = rollout(target, config["train"]["model"], seconds=seconds)
     card = {
         "command": train_command(config),
         "seed": config["train"]["seed"],
@@ -70,9 +109,10 @@ def ship(run: Path, name: str, seconds: float = 20.0) -> dict:
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="python -m eval.ship", description=__doc__)
     parser.add_argument("run", type=Path, help="a finished twin.train run directory")
-    parser.add_argument("--name", required=True, help="name of the shipped policy")
+    parser.add_argument("--name", required=True, type=policy_name, help="name of the policy")
     args = parser.parse_args(argv)
-    card = ship(args.run, args.name)
+    with user_errors_reported(parser):
+        card = ship(args.run, args.name)
     print(json.dumps({k: card[k] for k in ("command", "evaluation")}, indent=1))
     return card
 

@@ -22,24 +22,50 @@ import matplotlib.pyplot as plt
 import numpy as np
 from tqdm import tqdm
 
-from twin import train
+from twin import models, train
+from twin.cli import positive, user_errors_reported
+from twin.config import ControlConfig
 from twin.figures import save_figure
 from twin.files import LOGS_DIR, write_text_atomically
 
 DEFAULT_OUT = LOGS_DIR / "study"
 
 
+def run_folder(out: Path, model: str, seed: int) -> Path:
+    return out / f"{Path(model).stem}-seed{seed}"
+
+
+def new_run_args(out: Path, model: str, seed: int, minutes: float, extra: list[str]) -> list[str]:
+    """The twin.train arguments that start one agent's run."""
+    args = ["--model", model, "--seed", str(seed), "--minutes", str(minutes)]
+    return [*args, "--out", str(run_folder(out, model, seed)), "--no-progress", *extra]
+
+
 def run_agent(out: Path, model: str, seed: int, minutes: float, extra: list[str]) -> Path:
     """Train one agent to completion: skip if done, resume if interrupted, else start."""
-    run = out / f"{Path(model).stem}-seed{seed}"
+    run = run_folder(out, model, seed)
     if (run / "agent.safetensors").is_file():
         return run
     if list((run / "checkpoints").glob("step-*")):
         train.main(["--resume", str(run), "--no-progress"])
     else:
-        args = ["--model", model, "--seed", str(seed), "--minutes", str(minutes)]
-        train.main([*args, "--out", str(run), "--no-progress", *extra])
+        train.main(new_run_args(out, model, seed, minutes, extra))
     return run
+
+
+def check_new_runs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """The models, and twin.train's own verdict on the options of a new run, as this tool's
+    error before any worker starts (a worker would meet it once per run, in its own words)."""
+    for model in args.models:
+        models.load(model)
+    train_parser = train.build_parser()
+    train_parser.error = lambda message: parser.error(f"--train-arg: {message}")
+    for model in args.models:
+        options = new_run_args(args.out, model, 0, args.minutes, args.train_arg)
+        try:
+            train._configs(train_parser.parse_args(options), ControlConfig())
+        except (ValueError, FileNotFoundError) as error:
+            train_parser.error(str(error))
 
 
 def summarise(run: Path) -> dict:
@@ -102,9 +128,13 @@ def main(argv: list[str] | None = None) -> dict:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--models", nargs="+", default=["long_rod", "short_rod"])
-    parser.add_argument("--seeds", type=int, default=5, help="agents per model (seeds 0..N-1)")
-    parser.add_argument("--minutes", type=float, default=train.TrainConfig.minutes)
-    parser.add_argument("--workers", type=int, default=os.cpu_count(), help="parallel runs")
+    parser.add_argument(
+        "--seeds", type=positive(int), default=5, help="agents per model (seeds 0..N-1)"
+    )
+    parser.add_argument("--minutes", type=positive(float), default=train.TrainConfig.minutes)
+    parser.add_argument(
+        "--workers", type=positive(int), default=os.cpu_count(), help="parallel runs"
+    )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="study directory")
     parser.add_argument(
         "--train-arg",
@@ -114,18 +144,21 @@ def main(argv: list[str] | None = None) -> dict:
         help="passed on to twin.train for new runs, e.g. --train-arg=--bring-down-after=0",
     )
     args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    jobs = [(m, s) for m in args.models for s in range(args.seeds)]
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = [
-            pool.submit(run_agent, args.out, m, s, args.minutes, args.train_arg) for m, s in jobs
-        ]
-        for future in tqdm(as_completed(futures), total=len(futures), unit="agent"):
-            future.result()
-    agents = [summarise(args.out / f"{Path(m).stem}-seed{s}") for m, s in jobs]
-    study = {"agents": agents, "table": success_table(agents)}
-    write_text_atomically(args.out / "study.json", json.dumps(study, indent=1))
-    plot_convergence(agents, args.out / "convergence.png")
+    with user_errors_reported(parser):
+        check_new_runs(parser, args)
+        args.out.mkdir(parents=True, exist_ok=True)
+        jobs = [(m, s) for m in args.models for s in range(args.seeds)]
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            futures = [
+                pool.submit(run_agent, args.out, m, s, args.minutes, args.train_arg)
+                for m, s in jobs
+            ]
+            for future in tqdm(as_completed(futures), total=len(futures), unit="agent"):
+                future.result()
+        agents = [summarise(run_folder(args.out, m, s)) for m, s in jobs]
+        study = {"agents": agents, "table": success_table(agents)}
+        write_text_atomically(args.out / "study.json", json.dumps(study, indent=1))
+        plot_convergence(agents, args.out / "convergence.png")
     print(f"{'model':<12}{'agents':>7}{'swung up':>10}{'held':>6}{'median swing-up [s]':>21}")
     for row in study["table"]:
         median = row["median_swing_up_time_s"]

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from twin import models
+from twin.cli import InputError
 
 # Speed-loop figures documented in models/README.md (measured with twin.models defaults).
 SERVO_T63_RANGE_S = (0.020, 0.030)  # measured 0.025 s, both rods
@@ -47,8 +48,18 @@ def test_missing_file_and_malformed_mjcf(tmp_path):
         "<mujoco><worldbody><body><joint name='cart_slide' type='slide'/><geom size='.1'/>"
         "<body><joint name='pole_hinge'/><geom size='.1'/></body></body></worldbody></mujoco>"
     )
-    with pytest.raises(ValueError, match="no actuator named 'cart_servo'"):
+    with pytest.raises(
+        InputError, match=r"not a rig model: it has no actuator 'cart_servo'; no body"
+    ):
         models.load(no_servo)
+    with pytest.raises(InputError, match="is not an MJCF model: a model is an .xml file"):
+        models.load(tmp_path)
+    unbuildable = tmp_path / "unbuildable.xml"
+    unbuildable.write_text(
+        models.spec("long_rod").to_xml().replace('<geom name="bob"', '<geom name="bob" mesh="none"')
+    )
+    with pytest.raises(InputError, match=r"unbuildable.xml' does not compile: .*mesh 'none'"):
+        models.load(unbuildable)
 
 
 def test_plant_parameters_of_the_table():

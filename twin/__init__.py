@@ -12,6 +12,7 @@ from dm_control.mujoco import wrapper  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 
 from twin import models  # noqa: E402
+from twin.cli import InputError  # noqa: E402
 from twin.config import ControlConfig  # noqa: E402
 from twin.physics import RigPhysics  # noqa: E402
 from twin.task import SwingUp  # noqa: E402
@@ -43,10 +44,13 @@ def make_env(
     task = SwingUp(
         config, x_ref_m=x_ref_m, randomize_initial_state=randomize_initial_state, random=seed
     )
-    return control.Environment(
-        physics,
-        task,
-        time_limit=time_limit_s,
-        control_timestep=config.dt_s,
-        legacy_step=False,
-    )
+    try:
+        return control.Environment(
+            physics,
+            task,
+            time_limit=time_limit_s,
+            control_timestep=config.dt_s,
+            legacy_step=False,
+        )
+    except ValueError as error:  # the model's physics step does not divide the control step
+        raise InputError(f"model {str(model)!r}: {error}") from None

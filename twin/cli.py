@@ -5,13 +5,16 @@ A user's mistake is an :class:`InputError` (something the user handed over is wr
 missing, unreadable, malformed, truncated or foreign, an unknown name, a folder that is not a
 run, a value out of range), a checkpoint that does not fit (:class:`CheckpointError`), or an
 ``OSError`` on a file the user named. Anything else is a bug and keeps its traceback.
+Option values out of range are the parser's own errors: ``type=positive(float)`` and the like.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-from collections.abc import Iterator
+import math
+import operator
+from collections.abc import Callable, Iterator
 
 from agents.checkpoint import CheckpointError
 
@@ -27,8 +30,40 @@ USER_ERRORS = (InputError, CheckpointError, OSError)
 
 @contextlib.contextmanager
 def user_errors_reported(parser: argparse.ArgumentParser) -> Iterator[None]:
-    """Run a tool's body; a user's mistake ends it as ``parser.prog: error: …``, status 2."""
+    """Run a tool's body; a user's mistake ends it as ``parser.prog: error: …``, status 2 (on
+    one line: a message quoting a library's several lines is folded)."""
     try:
         yield
     except USER_ERRORS as error:
-        parser.exit(2, f"{parser.prog}: error: {error}\n")
+        parser.exit(2, f"{parser.prog}: error: {' '.join(str(error).split())}\n")
+
+
+def number(
+    kind: type[int] | type[float],
+    *,
+    above: float | None = None,
+    at_least: float | None = None,
+    below: float | None = None,
+) -> Callable[[str], int | float]:
+    """An argparse ``type=``: the option's text as a finite ``kind`` within the bounds given;
+    anything else is the parser's error saying what is allowed (e.g. "a float >= 0 and < 1")."""
+    given = ((">", above, operator.gt), (">=", at_least, operator.ge), ("<", below, operator.lt))
+    limits = [(sign, bound, test) for sign, bound, test in given if bound is not None]
+    bounds = " and ".join(f"{sign} {bound:g}" for sign, bound, _ in limits)
+    allowed = f"a{'n' if kind is int else ''} {kind.__name__} {bounds}".strip()
+
+    def parse(text: str) -> int | float:
+        try:
+            value = kind(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and all(test(value, bound) for _, bound, test in limits)):
+            raise argparse.ArgumentTypeError(f"must be {allowed}, got {text!r}")
+        return value
+
+    return parse
+
+
+def positive(kind: type[int] | type[float]) -> Callable[[str], int | float]:
+    """An argparse ``type=``: a finite ``kind`` > 0 (a duration, a count)."""
+    return number(kind, above=0)

@@ -12,14 +12,22 @@ from pathlib import Path
 
 import mujoco
 
+from twin.cli import InputError
+
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 #: The model's custom numeric holding the θ encoder's offset [rad]: the encoder reads
 #: θ_true + offset. Not a physical property MuJoCo knows; the task's encoders apply it.
 THETA_OFFSET_NUMERIC = "theta_offset_rad"
 #: Files in ``models/`` that are parts of a model, not models.
 _INCLUDED_FILES = {"co3620_rig"}
-#: Names every rig model must define; the task and the estimators rely on them.
-REQUIRED_NAMES = {"joint": ("cart_slide", "pole_hinge"), "actuator": ("cart_servo",)}
+#: Names every rig model must define: the task, the estimators, the parameters of ``spec``, the
+#: reference controller and the recordings' 3D view rely on them (``models/co3620_rig.xml``).
+REQUIRED_NAMES = {
+    "joint": ("cart_slide", "pole_hinge"),
+    "actuator": ("cart_servo",),
+    "body": ("cart", "pole"),
+    "geom": ("cart", "rod", "bob", "rail", "stop_left", "stop_right"),
+}
 
 
 def known_models() -> list[str]:
@@ -31,8 +39,10 @@ def find(model: str | Path) -> Path:
     """The MJCF file of a model given by name or path; a clear error lists the known names."""
     path = Path(model)
     if path.suffix == ".xml" or path.parent != Path("."):
-        if not path.is_file():
+        if not path.exists():
             raise FileNotFoundError(f"model file {str(model)!r} does not exist")
+        if path.is_dir() or path.suffix != ".xml":
+            raise InputError(f"{str(model)!r} is not an MJCF model: a model is an .xml file")
         return path.resolve()
     if not MODELS_DIR.is_dir():
         raise FileNotFoundError(
@@ -41,7 +51,7 @@ def find(model: str | Path) -> Path:
         )
     candidate = MODELS_DIR / f"{model}.xml"
     if str(model) in _INCLUDED_FILES or not candidate.is_file():
-        raise ValueError(
+        raise InputError(
             f"unknown model {str(model)!r}; known models: {', '.join(known_models())} "
             "(or give the path of an MJCF file)"
         )
@@ -63,25 +73,29 @@ def spec(model: str | Path, **params: float) -> mujoco.MjSpec:
     try:
         model_spec = mujoco.MjSpec.from_file(str(path))
     except ValueError as error:
-        raise ValueError(f"malformed MJCF in {path}: {error}") from None
+        raise InputError(f"malformed MJCF in {path}: {error}") from None
     _check_names(model_spec, path)
     unknown = set(params) - set(_SETTERS)
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"unknown model parameter(s) {sorted(unknown)}; allowed: {', '.join(_SETTERS)}"
         )
     for name, value in params.items():
         signed = name in _SIGNED_PARAMS
         if not (math.isfinite(value) if signed else value >= 0.0):
             allowed = "a finite number" if signed else "a number >= 0"
-            raise ValueError(f"model parameter {name} must be {allowed}, got {value!r}")
+            raise InputError(f"model parameter {name} must be {allowed}, got {value!r}")
         _SETTERS[name](model_spec, float(value))
     return model_spec
 
 
 def variant(model: str | Path, **params: float) -> mujoco.MjModel:
     """The compiled model with the physical parameters ``params`` changed (see ``spec``)."""
-    return _compile(spec(model, **params))
+    model_spec = spec(model, **params)
+    try:
+        return model_spec.compile()
+    except ValueError as error:
+        raise InputError(f"model {str(model)!r} does not compile: {error}") from None
 
 
 def load(model: str | Path) -> mujoco.MjModel:
@@ -95,18 +109,20 @@ def theta_offset_rad(model: mujoco.MjModel) -> float:
     return float(model.numeric_data[model.numeric_adr[index]]) if index >= 0 else 0.0
 
 
-def _compile(model_spec: mujoco.MjSpec) -> mujoco.MjModel:
-    try:
-        return model_spec.compile()
-    except ValueError as error:
-        raise ValueError(f"model {model_spec.modelname!r} does not compile: {error}") from None
-
-
 def _check_names(model_spec: mujoco.MjSpec, path: Path) -> None:
-    for kind, names in REQUIRED_NAMES.items():
-        for name in names:
-            if getattr(model_spec, kind)(name) is None:
-                raise ValueError(f"{path} defines no {kind} named {name!r}; a rig model needs it")
+    missing = {
+        kind: [name for name in names if getattr(model_spec, kind)(name) is None]
+        for kind, names in REQUIRED_NAMES.items()
+    }
+    if any(missing.values()):
+        lacks = "; ".join(
+            f"no {kind} {', '.join(map(repr, names))}" for kind, names in missing.items() if names
+        )
+        needed = "; ".join(f"{kind} {', '.join(names)}" for kind, names in REQUIRED_NAMES.items())
+        raise InputError(
+            f"{path} is not a rig model: it has {lacks} (a rig model names the parts of "
+            f"models/co3620_rig.xml: {needed})"
+        )
 
 
 def _set_rod_length(model_spec: mujoco.MjSpec, length_m: float) -> None:

@@ -27,6 +27,7 @@ import numpy as np
 from dm_control.suite import base
 from dm_env import specs
 
+from twin.cli import InputError
 from twin.config import ControlConfig
 from twin.estimators import PLL, PhaseDetectorPLL
 from twin.physics import RigPhysics
@@ -67,7 +68,7 @@ class SwingUp(base.Task):
         random=None,
     ):
         if not abs(x_ref_m) <= config.x_safe_m:
-            raise ValueError(
+            raise InputError(
                 f"x_ref_m must lie within ±x_safe = ±{config.x_safe_m} m, got {x_ref_m}"
             )
         super().__init__(random=random)

@@ -24,6 +24,7 @@ from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin.can.ecd import ECDConfig
 from twin.can.link import Link, LinkConfig
+from twin.cli import InputError, positive, user_errors_reported
 from twin.config import ControlConfig
 
 SETTINGS = {
@@ -47,6 +48,11 @@ def measure(model: str, seconds: float, ecd: ECDConfig) -> dict:
     stats = link.bus.stats
     loads = np.array(stats.window_loads()[:-1])  # whole seconds only
     durations = [switched - begun for _, begun, switched in link.dsp.accepted]
+    if not (len(loads) and durations):
+        raise InputError(
+            f"{seconds:g} s are too short to measure: the figures need a whole second of bus "
+            "traffic and a completed actor transfer"
+        )
     return {
         "load_overall": stats.load(link.bus.now_s),
         "load_idle": float(loads.min()),
@@ -76,13 +82,16 @@ def _summary(values: np.ndarray) -> str:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m twin.can.bench", description=__doc__)
     parser.add_argument("--model", default="long_rod")
-    parser.add_argument("--seconds", type=float, default=60.0, help="simulated time per format")
+    parser.add_argument(
+        "--seconds", type=positive(float), default=60.0, help="simulated time per format"
+    )
     args = parser.parse_args(argv)
-    for name, ecd in SETTINGS.items():
-        result = measure(args.model, args.seconds, ecd)
-        print(f"{name}:")
-        for name, value in result.items():
-            print(f"  {name}: {value}")
+    with user_errors_reported(parser):
+        for name, ecd in SETTINGS.items():
+            result = measure(args.model, args.seconds, ecd)
+            print(f"{name}:")
+            for name, value in result.items():
+                print(f"  {name}: {value}")
 
 
 if __name__ == "__main__":
