@@ -8,21 +8,171 @@ The cases are grouped by the part of the project whose tools they exercise.
 from __future__ import annotations
 
 import importlib
+import re
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
+import numpy as np
 import pytest
+from safetensors.numpy import save_file
 
-#: (module, arguments, a fragment the error line must contain); ``{tmp}`` is a fresh folder.
+from agents import checkpoint
+from agents.config import DDPGConfig
+from twin.models import MODELS_DIR
+
+
+class Case(NamedTuple):
+    """A tool, its arguments, a fragment its error line must contain, and what to write into
+    the case's fresh folder first; ``{tmp}`` in the arguments and the fragment is that folder."""
+
+    module: str
+    argv: list[str]
+    fragment: str
+    setup: Callable[[Path], None] | None = None
+
+
+def broken_mjcf(tmp: Path) -> None:
+    (tmp / "broken.xml").write_text("<mujoco><worldbody><body></mujoco>")
+
+
+def plain_pendulum(tmp: Path) -> None:
+    """A valid MJCF that is no rig model: no cart_slide, no servo."""
+    (tmp / "pendulum.xml").write_text(
+        "<mujoco><worldbody><body><joint name='hinge'/>"
+        "<geom type='capsule' fromto='0 0 0 0 0 0.3' size='0.01'/></body></worldbody></mujoco>"
+    )
+
+
+def text_file(tmp: Path) -> None:
+    (tmp / "notes.txt").write_text("not a model, not an actor\n")
+
+
+def actors(tmp: Path) -> None:
+    """``misshapen.safetensors``: an actor whose first layer does not fit its own config;
+    ``five_inputs.safetensors``: a sound actor for five inputs, not the twin's eight."""
+    config = DDPGConfig()
+    tensors = {
+        name: np.zeros(shape, np.float32)
+        for name, shape in checkpoint.expected_shapes(config, checkpoint.ACTOR).items()
+    }
+    metadata = {"format": "co3620-agents/actor", "config": config.to_json()}
+    save_file(
+        {**tensors, "actor.0.weight": np.zeros((128, 5), np.float32)},
+        tmp / "misshapen.safetensors",
+        metadata,
+    )
+    five = DDPGConfig(obs_dim=5)
+    checkpoint.write(
+        tmp / "five_inputs.safetensors",
+        checkpoint.ACTOR,
+        five,
+        {n: np.zeros(s, np.float32) for n, s in checkpoint.expected_shapes(five, "actor").items()},
+    )
+
+
+def not_a_run(tmp: Path) -> None:
+    """Folders that are not finished twin.train runs: one with a log only, one whose
+    config.json is not a run's."""
+    (tmp / "half").mkdir()
+    (tmp / "half" / "metrics.jsonl").write_text("")
+    (tmp / "foreign").mkdir()
+    (tmp / "foreign" / "config.json").write_text('{"name": "something else"}')
+    (tmp / "foreign" / "actor.safetensors").write_bytes(b"")
+
+
+#: Cases, as tuples of the fields of ``Case``.
 TRAINING_CASES = [
     ("twin.train", ["--model", "middle_rod", "--out", "{tmp}/run"], "middle_rod"),
 ]
 RECORDING_CASES = [
     ("eval.recording", ["{tmp}/missing.blf"], "missing.blf"),
 ]
+ROLLOUT = ["--policy", "long_rod", "--seconds", "0.1", "--out", "{tmp}/out"]
 EVALUATION_CASES = [
     ("eval.rollout", ["--policy", "long_rod", "--seconds", "x"], "--seconds"),
+    ("eval.rollout", [*ROLLOUT, "--seconds", "-1"], "argument --seconds: must be a float > 0"),
+    ("eval.rollout", [*ROLLOUT, "--x-ref", "0.5"], "x_ref_m must lie within ±x_safe"),
+    ("eval.rollout", [*ROLLOUT, "--policy", "nobody"], "unknown policy 'nobody'; shipped"),
+    ("eval.rollout", [*ROLLOUT, "--policy", "{tmp}/gone.safetensors"], "gone.safetensors"),
+    ("eval.rollout", [*ROLLOUT, "--model", "middle_rod"], "unknown model 'middle_rod'"),
+    ("eval.rollout", [*ROLLOUT, "--model", "{tmp}/gone.xml"], "'{tmp}/gone.xml' does not exist"),
+    ("eval.rollout", [*ROLLOUT, "--model", "{tmp}/broken.xml"], "malformed MJCF", broken_mjcf),
+    ("eval.rollout", [*ROLLOUT, "--model", "{tmp}/notes.txt"], "not an MJCF model", text_file),
+    (
+        "eval.rollout",
+        [*ROLLOUT, "--model", "{tmp}/pendulum.xml"],
+        "not a rig model: it has no joint 'cart_slide'",
+        plain_pendulum,
+    ),
+    (
+        "eval.rollout",
+        [*ROLLOUT, "--policy", "{tmp}/misshapen.safetensors"],
+        "tensor 'actor.0.weight' has shape (128, 5), expected (128, 8)",
+        actors,
+    ),
+    (
+        "eval.rollout",
+        [*ROLLOUT, "--policy", "{tmp}/five_inputs.safetensors"],
+        "the actor takes 5 inputs; the twin's observation (eq. obs_design) has 8 features",
+        actors,
+    ),
+    ("eval.ship", ["{tmp}/half", "--name", "x"], "not a finished twin.train run", not_a_run),
+    ("eval.ship", ["{tmp}/foreign", "--name", "x"], "not a twin.train run's config", not_a_run),
+    ("eval.ship", ["{tmp}/gone", "--name", "x"], "{tmp}/gone: no such run folder"),
+    ("eval.ship", ["{tmp}", "--name", "../x"], "argument --name: '../x' is not a policy name"),
+    ("eval.study", ["--out", "{tmp}", "--models", "middle_rod"], "unknown model 'middle_rod'"),
+    (
+        "eval.study",
+        ["--out", "{tmp}", "--models", "{tmp}/pendulum.xml"],
+        "no joint 'cart_slide'",
+        plain_pendulum,
+    ),
+    ("eval.study", ["--out", "{tmp}", "--seeds", "0"], "argument --seeds: must be an int > 0"),
+    ("eval.study", ["--out", "{tmp}", "--workers", "0"], "argument --workers"),
+    (
+        "eval.study",
+        ["--out", "{tmp}", "--train-arg=--agent=kappa=2"],
+        "--train-arg: DDPGConfig.kappa",
+    ),
+    ("eval.study", ["--out", "{tmp}", "--train-arg=--bogus"], "unrecognized arguments: --bogus"),
+    ("eval.reward_map", ["--out", "{tmp}/notes.txt/map.png"], "notes.txt", text_file),
+    ("eval.bench", ["env", "--steps", "0"], "argument --steps: must be an int > 0"),
+    ("eval.bench", ["train", "--model", "middle_rod"], "train: error: unknown model 'middle_rod'"),
+    ("eval.bench", ["recording", "--minutes", "0.00001"], "hold no control step"),
+    ("eval.make_recording", ["--out", "{tmp}", "--model", "middle_rod"], "unknown model"),
+    (
+        "eval.make_recording",
+        ["--out", "{tmp}", "--model", "{tmp}/broken.xml"],
+        "malformed MJCF",
+        broken_mjcf,
+    ),
+    ("eval.make_recording", ["--out", "{tmp}", "--drop", "1"], "must be a float >= 0 and < 1"),
+    ("eval.make_recording", ["--out", "{tmp}", "--seconds", "0"], "argument --seconds"),
+    (
+        "eval.make_recording",
+        ["--out", "{tmp}", "--experiment", "policy", "--policy", "nobody"],
+        "unknown policy 'nobody'",
+    ),
+    (
+        "eval.make_recording",
+        ["--out", "{tmp}", "--experiment", "policy", "--policy", "{tmp}/five_inputs.safetensors"],
+        "the actor takes 5 inputs",
+        actors,
+    ),
+    ("twin.can.bench", ["--seconds", "0"], "argument --seconds: must be a float > 0"),
+    ("twin.can.bench", ["--seconds", "1"], "1 s are too short to measure"),
+    ("twin.can.bench", ["--model", "{tmp}/pendulum.xml"], "no joint 'cart_slide'", plain_pendulum),
+    ("agents.bench", ["--updates", "0"], "argument --updates: must be an int > 0"),
+    ("twin.train", ["--model", "{tmp}/gone.xml", "--out", "{tmp}/run"], "gone.xml' does not exist"),
+    (
+        "twin.train",
+        ["--model", "{tmp}/notes.txt", "--out", "{tmp}/run"],
+        "not an MJCF model",
+        text_file,
+    ),
 ]
 
 
@@ -36,17 +186,23 @@ def run_main(module: str, argv: list[str]) -> int | str | None:
 
 
 @pytest.mark.parametrize(
-    ("module", "argv", "fragment"), TRAINING_CASES + RECORDING_CASES + EVALUATION_CASES
+    "case",
+    [Case(*case) for case in TRAINING_CASES + RECORDING_CASES + EVALUATION_CASES],
+    ids=lambda case: f"{case.module} {' '.join(case.argv)}",
 )
-def test_a_users_mistake_is_one_line_and_status_2(module, argv, fragment, tmp_path, capsys):
-    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
-    status = run_main(module, argv)
+def test_a_users_mistake_is_one_line_and_status_2(case, tmp_path, capsys):
+    if case.setup is not None:
+        case.setup(tmp_path)
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in case.argv]
+    models_before = sorted(MODELS_DIR.rglob("*"))
+    status = run_main(case.module, argv)
+    assert sorted(MODELS_DIR.rglob("*")) == models_before  # a mistake ships or writes no model
     err = capsys.readouterr().err
     assert status == 2, err
     assert "Traceback" not in err
     last = err.splitlines()[-1]
-    assert last.startswith(f"python -m {module}: error: "), err
-    assert fragment.replace("{tmp}", str(tmp_path)) in last
+    assert re.match(rf"python -m {re.escape(case.module)}( \w+)?: error: ", last), err  # ( sub)
+    assert case.fragment.replace("{tmp}", str(tmp_path)) in last
 
 
 def test_the_same_through_a_real_process(tmp_path):
