@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> None:
         "--minutes", type=positive(float), default=60.0, help="of traffic (default 60)"
     )
     args = parser.parse_args(argv)
-    with user_errors_reported(parser):
+    with user_errors_reported(sub.choices[args.what]):  # as its parser's errors: "… train: error"
         if args.what == "env":
             bench_env(args.steps, args.repeats)
         elif args.what == "train":
