@@ -35,6 +35,7 @@ import numpy as np
 from scipy import linalg, signal
 
 from twin import models
+from twin.cli import InputError
 from twin.config import ControlConfig
 
 #: How far ahead the position safeguard predicts the cart, in control steps (twin/safeguard.py).
@@ -252,5 +253,5 @@ def named(
         make = REFERENCE_CONTROLLERS[name]
     except KeyError:
         known = ", ".join(sorted(REFERENCE_CONTROLLERS))
-        raise ValueError(f"unknown reference controller {name!r}; known: {known}") from None
+        raise InputError(f"unknown reference controller {name!r}; known: {known}") from None
     return make(model, config)

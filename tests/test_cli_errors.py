@@ -51,26 +51,16 @@ def text_file(tmp: Path) -> None:
 
 
 def actors(tmp: Path) -> None:
-    """``misshapen.safetensors``: an actor whose first layer does not fit its own config;
-    ``five_inputs.safetensors``: a sound actor for five inputs, not the twin's eight."""
-    config = DDPGConfig()
+    """``five_inputs.safetensors``: a sound actor for five inputs, not the twin's eight;
+    ``misshapen.safetensors``: the same tensors under the config of an eight-input actor."""
+    five = DDPGConfig(obs_dim=5)
     tensors = {
         name: np.zeros(shape, np.float32)
-        for name, shape in checkpoint.expected_shapes(config, checkpoint.ACTOR).items()
+        for name, shape in checkpoint.expected_shapes(five, checkpoint.ACTOR).items()
     }
-    metadata = {"format": "co3620-agents/actor", "config": config.to_json()}
-    save_file(
-        {**tensors, "actor.0.weight": np.zeros((128, 5), np.float32)},
-        tmp / "misshapen.safetensors",
-        metadata,
-    )
-    five = DDPGConfig(obs_dim=5)
-    checkpoint.write(
-        tmp / "five_inputs.safetensors",
-        checkpoint.ACTOR,
-        five,
-        {n: np.zeros(s, np.float32) for n, s in checkpoint.expected_shapes(five, "actor").items()},
-    )
+    checkpoint.write(tmp / "five_inputs.safetensors", checkpoint.ACTOR, five, tensors)
+    metadata = {"format": "co3620-agents/actor", "config": DDPGConfig().to_json()}
+    save_file(tensors, tmp / "misshapen.safetensors", metadata)
 
 
 def not_a_run(tmp: Path) -> None:

@@ -70,6 +70,7 @@ def spec(model: str | Path, **params: float) -> mujoco.MjSpec:
     ``theta_offset_rad`` (the θ encoder's offset, rad, of either sign: a custom numeric).
     """
     path = find(model)
+    path.open("rb").close()  # unreadable: an OSError naming the file, not "malformed"
     try:
         model_spec = mujoco.MjSpec.from_file(str(path))
     except ValueError as error:
