@@ -1,10 +1,15 @@
-"""The shipped policies' cards name a twin.train command that reproduces the run's config."""
+"""The shipped policies' cards name a twin.train command that reproduces the run's config;
+what does not load is not shipped."""
 
 import dataclasses
 import json
 import shlex
 
+import pytest
+
+from agents.checkpoint import CheckpointError
 from agents.config import DDPGConfig
+from eval import ship
 from eval.ship import train_command
 from twin import train
 from twin.config import ControlConfig
@@ -32,3 +37,14 @@ def test_command_parses_back_to_the_same_config():
     args = train.build_parser().parse_args(words[3:])
     assert (args.model, args.seed, args.minutes, args.bring_down_after) == ("short_rod", 2, 12.5, 0)
     assert dict(args.agent) == {"actor_output_bound": None, "huber_critic_loss": True}
+
+
+def test_an_actor_that_does_not_load_is_not_shipped(tmp_path, monkeypatch):
+    monkeypatch.setattr(ship, "POLICIES_DIR", tmp_path / "policies")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps(config_json(train.TrainConfig(), DDPGConfig())))
+    (run / "actor.safetensors").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable safetensors file"):
+        ship.ship(run, "broken")
+    assert not (tmp_path / "policies").exists()
