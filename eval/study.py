@@ -62,7 +62,7 @@ def check_new_runs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     train_parser.error = lambda message: parser.error(f"--train-arg: {message}")
     for model in args.models:
         options = new_run_args(args.out, model, 0, args.minutes, args.train_arg)
-        try:
+        try:  # the checks twin.train's main makes before it writes anything
             train._configs(train_parser.parse_args(options), ControlConfig())
         except (ValueError, FileNotFoundError) as error:
             train_parser.error(str(error))
