@@ -54,7 +54,8 @@ def bench_env(steps: int, repeats: int) -> dict[str, float]:
         for name in ("long_rod", "short_rod")
     }
     cartpole = steps_per_second(suite.load("cartpole", "swingup"), steps, repeats)
-    rows = [(f"twin {name}", rate, 0.02) for name, rate in ours.items()]
+    dt_s = twin.ControlConfig().dt_s
+    rows = [(f"twin {name}", rate, dt_s) for name, rate in ours.items()]
     rows.append(("dm_control cartpole/swingup", cartpole, 0.01))
     print(f"{'environment':<28}{'control steps/s':>16}{'x real time':>14}{'vs cartpole':>13}")
     for name, rate, control_step_s in rows:
@@ -66,11 +67,13 @@ def bench_train(minutes: float, sb3_steps: int, model: str) -> dict[str, float]:
     import tempfile
 
     from twin import train
+    from twin.trainer import TrainConfig
 
+    steps = TrainConfig(minutes=minutes).steps(twin.ControlConfig().dt_s)
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
         train.main(["--model", model, "--minutes", str(minutes), "--out", out, "--no-progress"])
-        ours = minutes * train.STEPS_PER_MINUTE / (time.perf_counter() - start)
+        ours = steps / (time.perf_counter() - start)
     sb3 = sb3_steps_per_second(sb3_steps, model)
     print(f"{'trainer':<34}{'steps/s':>10}{'vs SB3':>9}")
     print(f"{f'twin.train ({minutes:g} sim min, whole)':<34}{ours:>10,.0f}{ours / sb3:>9.2f}")
@@ -147,8 +150,9 @@ def read_peak_bytes(path: Path):
 
 def bench_recording(minutes: float) -> dict[str, float]:
     from twin.can.bus_log import read_recording
+    from twin.trainer import steps_in
 
-    steps = round(minutes * 60 / 0.02)
+    steps = steps_in(minutes, twin.ControlConfig().dt_s)
     with tempfile.TemporaryDirectory() as out:
         path = Path(out) / "traffic.blf"
         frames = write_traffic(path, steps)

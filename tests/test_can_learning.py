@@ -5,9 +5,9 @@ import pytest
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin.can.faults import Faults
-from twin.can.link import CanTrainer, LinkConfig
+from twin.can.link import CanSource, LinkConfig
 from twin.config import ControlConfig
-from twin.train import TrainConfig
+from twin.trainer import TrainConfig, Trainer
 
 
 @pytest.mark.slow
@@ -16,8 +16,11 @@ def test_one_percent_frame_loss_still_learns_to_swing_the_short_rod_up(tmp_path)
     # and at 15 minutes seed 0 swung up only after 17 s of the trial.
     config = TrainConfig(model="short_rod", seed=0, minutes=30, eval_every_minutes=30)
     control = ControlConfig()
-    agent = DDPG(DDPGConfig(total_steps=config.steps, seed=config.seed, dt_s=control.dt_s))
-    trainer = CanTrainer(config, agent, control, LinkConfig(faults=Faults(drop=0.01)))
+    agent_config = DDPGConfig(
+        total_steps=config.steps(control.dt_s), seed=config.seed, dt_s=control.dt_s
+    )
+    link = LinkConfig(faults=Faults(drop=0.01))
+    trainer = Trainer(CanSource(config, DDPG(agent_config), control, link))
     trainer.run(tmp_path, progress=False)
     final = trainer.trials[-1]
     assert final["held"], final

@@ -32,7 +32,8 @@ def test_a_can_run_writes_the_trainer_outputs_and_the_bus(run_dir):
     names = ("config.json", "metrics.jsonl", "train.rrd", "actor.safetensors", "agent.safetensors")
     for name in (*names, "bus.blf", "bus.json"):
         assert (run_dir / name).is_file(), name
-    assert sorted(p.name for p in run_dir.iterdir()) == sorted((*names, "bus.blf", "bus.json"))
+    expected = (*names, "bus.blf", "bus.json", "checkpoints")
+    assert sorted(p.name for p in run_dir.iterdir()) == sorted(expected)
     link = json.loads((run_dir / "config.json").read_text())["link"]
     assert link["ecd"]["float16"] is True and link["ecd"]["weight_period_s"] == 2.0
     assert link["dsp"]["on_heartbeat_loss"] == "stop" and link["dsp"]["noise_seed"] == 2

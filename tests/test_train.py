@@ -96,8 +96,10 @@ def test_bad_arguments_are_clear_errors(tmp_path, capsys):
     error = capsys.readouterr().err
     assert "argument --agent: unknown DDPGConfig field 'learning_rate'; allowed: " in error
     assert "critic_lr_init" in error
-    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+    with pytest.raises(SystemExit) as exit_:
         train.main(["--resume", str(tmp_path)])
+    assert exit_.value.code == 2
+    assert "is not a training run's folder: it has no config.json" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

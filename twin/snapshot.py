@@ -1,11 +1,20 @@
-"""Exact snapshots of an environment (physics, task, task RNG) for checkpoints and resume."""
+"""Exact snapshots for checkpoints and resume: of an environment (physics, task, task RNG), and
+any state made of JSON values and numpy arrays as one safetensors file (nothing pickled)."""
 
 from __future__ import annotations
 
+import json
+import os
+
 import mujoco
 import numpy as np
+from safetensors import SafetensorError, safe_open
+from safetensors.numpy import save_file
+
+from twin.cli import InputError
 
 _PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+_ARRAY = "__array__"  # marks where an array stood in a saved state
 
 
 def get_env_state(env) -> dict[str, np.ndarray]:
@@ -27,7 +36,7 @@ def set_env_state(env, arrays: dict[str, np.ndarray]) -> None:
     physics = env.physics
     expected = mujoco.mj_stateSize(physics.model.ptr, _PHYSICS_STATE)
     if arrays["physics"].shape != (expected,):
-        raise ValueError(
+        raise InputError(
             f"snapshot holds a physics state of shape {arrays['physics'].shape}, "
             f"this model needs ({expected},): was it taken on another model?"
         )
@@ -38,3 +47,44 @@ def set_env_state(env, arrays: dict[str, np.ndarray]) -> None:
     env.task.random.set_state(
         ("MT19937", arrays["task_rng_keys"], int(position), int(has_gauss), float(cached_gaussian))
     )
+
+
+def save_state(path: str | os.PathLike, state: dict) -> None:
+    """``state`` (JSON values and numpy arrays, nested in dicts and lists) as one safetensors
+    file: each array a tensor, named by where it stands, the rest JSON metadata that marks it."""
+    arrays: dict[str, np.ndarray] = {}
+
+    def strip(value, where: str):
+        if isinstance(value, np.ndarray):
+            arrays[where] = np.ascontiguousarray(value)
+            return {_ARRAY: where}
+        if isinstance(value, dict):
+            return {key: strip(item, f"{where}.{key}") for key, item in value.items()}
+        if isinstance(value, list | tuple):
+            return [strip(item, f"{where}.{i}") for i, item in enumerate(value)]
+        return value
+
+    tree = strip(state, "state")
+    save_file(arrays, path, metadata={"state": json.dumps(tree)})
+
+
+def load_state(path: str | os.PathLike) -> dict:
+    """The state ``save_state`` wrote (tuples come back as lists); InputError if ``path`` is
+    not such a file."""
+    try:
+        with safe_open(path, "np") as file:
+            arrays = {name: file.get_tensor(name) for name in file.keys()}
+            tree = json.loads((file.metadata() or {})["state"])
+    except (SafetensorError, KeyError, ValueError) as error:
+        raise InputError(f"{path}: not a checkpoint's state ({error})") from None
+
+    def fill(value):
+        if isinstance(value, dict):
+            if set(value) == {_ARRAY}:
+                return arrays[value[_ARRAY]]
+            return {key: fill(item) for key, item in value.items()}
+        if isinstance(value, list):
+            return [fill(item) for item in value]
+        return value
+
+    return fill(tree)

@@ -8,6 +8,8 @@ run counts it. Writes into ``logs/<run>/``: ``config.json``, ``metrics.jsonl`` (
 simulated minute), periodic checkpoints (``checkpoints/step-NNNNNNN/``, the replay memory
 included, for ``--resume``), the final ``actor.safetensors`` and ``agent.safetensors``, and a
 rerun recording ``train.rrd`` (per-step series, per-minute figures, noise-free trials).
+``--link can`` trains through the rig's CAN protocol instead (twin/can/README.md); its runs
+resume as exactly.
 
 Departure from the rig, on by default (``--bring-down-after 0`` turns it off): once the pole
 has been upright for 20 s, the twin is reset to hanging rest, as a teacher would bring the
@@ -18,19 +20,7 @@ forgets the swing-up (recipe-findings §3).
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
-import shutil
-import time
-import typing
-from collections.abc import Iterable
-from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
-from safetensors import safe_open
-from safetensors.numpy import save_file
-from tqdm import tqdm
 
 import twin
 from agents.config import DDPGConfig
@@ -39,15 +29,19 @@ from twin import overrides, training_log
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 from twin.can.faults import Faults
+from twin.can.link import CanSource, LinkConfig
+from twin.cli import InputError, user_errors_reported
 from twin.config import ControlConfig
-from twin.files import timestamped_output, write_text_atomically, written_atomically
-from twin.snapshot import get_env_state, set_env_state
-from twin.trial import BringDown, run_trial, swing_up_time_s
+from twin.files import timestamped_output
+from twin.trainer import (
+    DirectSource,
+    StepSource,
+    TrainConfig,
+    Trainer,
+    last_checkpoint,
+    read_config,
+)
 
-if typing.TYPE_CHECKING:
-    import rerun.blueprint as rrb
-
-STEPS_PER_MINUTE = 3000  # at f_s = 50 Hz
 #: Fields that the trainer sets itself, per configuration, and what sets them: an override
 #: of one would be silently replaced.
 AGENT_SET_BY = {
@@ -56,211 +50,6 @@ AGENT_SET_BY = {
     "dt_s": "the control period (ControlConfig.dt_s)",
 }
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """What a training run does besides the agent's hyperparameters."""
-
-    model: str = "long_rod"
-    minutes: float = 30.0  # T_t, simulated
-    seed: int = 0
-    eval_every_minutes: float = 5.0  # noise-free trials from hanging rest, and one at the end
-    eval_seconds: float = 20.0
-    checkpoint_every_minutes: float = 5.0
-    bring_down_after_upright_s: float = 20.0  # 0: never (the rig's recipe)
-
-    @property
-    def steps(self) -> int:
-        return int(round(self.minutes * STEPS_PER_MINUTE))
-
-    def __post_init__(self) -> None:
-        if not self.minutes > 0:
-            raise ValueError(f"minutes must be > 0, got {self.minutes}")
-        for name in ("eval_every_minutes", "checkpoint_every_minutes", "eval_seconds"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not self.bring_down_after_upright_s >= 0:
-            raise ValueError("bring_down_after_upright_s must be >= 0 (0 = never)")
-
-
-class Trainer:
-    """The training loop's state: environment, agent, counters and the per-step history."""
-
-    def __init__(self, config: TrainConfig, agent: DDPG, control: ControlConfig):
-        if agent.config.gamma != control.gamma:
-            raise ValueError("the agent's γ and the reward's γ must be the same number")
-        self.config, self.agent, self.control = config, agent, control
-        self.env = twin.make_env(
-            config.model, seed=config.seed, config=control, time_limit_s=float("inf")
-        )
-        self.eval_env = twin.make_env(config.model, config=control, time_limit_s=float("inf"))
-        self.observation = self.env.reset().observation
-        self.step = 0
-        self.bring_down = BringDown(config.bring_down_after_upright_s, control.dt_s)
-        self.counters = {"hard_limit_hits": 0, "bring_downs": 0}
-        self.history = np.full((config.steps, len(training_log.STEP_SERIES)), np.nan, np.float32)
-        self.minutes: list[dict] = []
-        self.trials: list[dict] = []
-        self._losses = np.zeros(2)
-        self._updates = 0
-
-    def run(self, out: Path, progress: bool = True) -> None:
-        c = self.config
-        every_eval = int(round(c.eval_every_minutes * STEPS_PER_MINUTE))
-        every_checkpoint = int(round(c.checkpoint_every_minutes * STEPS_PER_MINUTE))
-        bar = tqdm(
-            total=c.steps, initial=self.step, unit="step", disable=not progress, smoothing=0.1
-        )
-        minute_started = time.perf_counter()
-        while self.step < c.steps:
-            self.advance()
-            bar.update()
-            if self.step % STEPS_PER_MINUTE == 0 or self.step == c.steps:
-                now = time.perf_counter()
-                self.close_minute(now - minute_started)
-                minute_started = now
-                bar.set_postfix_str(training_log.progress_text(self.minutes[-1]), refresh=False)
-            if self.step % every_eval == 0 or self.step == c.steps:
-                self.evaluate()
-            if self.step % every_checkpoint == 0 or self.step == c.steps:
-                self.save_checkpoint(out)
-                training_log.write_outputs(out, self)
-        bar.close()
-        self.agent.save_actor(out / "actor.safetensors")
-        self.agent.save_agent(out / "agent.safetensors")
-
-    def extra_series(self) -> Iterable[tuple[str, np.ndarray, np.ndarray]]:
-        """Series (entity, sim_time [s], values) a trainer adds to train.rrd; here none."""
-        return ()
-
-    def extra_views(self) -> tuple[rrb.Container | rrb.View, ...]:
-        """Blueprint tabs of train.rrd that show ``extra_series``."""
-        return ()
-
-    def advance(self) -> None:
-        """One control step: act with noise, store the transition, one update."""
-        agent, k = self.agent, self.step
-        features = self.observation["features"]
-        action = agent.explore(features, k)
-        time_step = self.env.step(action)
-        observation = time_step.observation
-        agent.memory.add(features, action, time_step.reward, observation["features"])
-        if len(agent.memory) >= agent.config.batch_size:
-            info = agent.update(k)
-            self._losses += (info["critic_loss"], info["actor_loss"])
-            self._updates += 1
-        self.history[k] = training_log.step_row(observation, float(action[0]), time_step.reward)
-        if time_step.last():
-            self.counters["hard_limit_hits"] += 1
-            observation = self.env.reset().observation
-        elif self.bring_down(observation):
-            self.counters["bring_downs"] += 1
-            observation = self.env.reset().observation
-        self.observation = observation
-        self.step += 1
-
-    def close_minute(self, wall_s: float) -> None:
-        start = (len(self.minutes)) * STEPS_PER_MINUTE
-        rows = self.history[start : self.step]
-        losses = self._losses / max(self._updates, 1)
-        self.minutes.append(
-            training_log.minute_metrics(
-                minute=self.step / STEPS_PER_MINUTE,
-                rows=rows,
-                critic_loss=float(losses[0]),
-                actor_loss=float(losses[1]),
-                critic_lr=self.agent.critic_lr(self.step),
-                actor_lr=self.agent.actor_lr(self.step),
-                sigma=self.agent.sigma(self.step),
-                steps_per_s=len(rows) / max(wall_s, 1e-9),
-                counters=self.counters,
-            )
-        )
-        self._losses[:] = 0
-        self._updates = 0
-
-    def evaluate(self) -> None:
-        """A noise-free trial from hanging rest with the current actor."""
-        trial = run_trial(self.eval_env, self.agent.act, self.config.eval_seconds)
-        swing_up_s, held = swing_up_time_s(trial.t_s, trial.theta_rad)
-        self.trials.append(
-            {
-                "minute": self.step / STEPS_PER_MINUTE,
-                "swing_up_time_s": swing_up_s,
-                "held": held,
-                "hard_limit_hit": trial.hard_limit_hit,
-                "series": trial,
-            }
-        )
-        if self.minutes:
-            self.minutes[-1]["eval"] = {k: v for k, v in self.trials[-1].items() if k != "series"}
-
-    def save_checkpoint(self, out: Path) -> None:
-        """checkpoints/step-NNNNNNN/: agent state + trainer state, written as a whole or not."""
-        checkpoints = out / "checkpoints"
-        checkpoints.mkdir(parents=True, exist_ok=True)
-        arrays = {f"env.{k}": v for k, v in get_env_state(self.env).items()}
-        arrays["history"] = self.history
-        arrays |= {f"trial.{i}": training_log.trial_array(t) for i, t in enumerate(self.trials)}
-        state = {
-            "step": self.step,
-            "upright_steps": self.bring_down.upright_steps,
-            "counters": self.counters,
-            "minutes": self.minutes,
-            "trials": [{k: v for k, v in t.items() if k != "series"} for t in self.trials],
-            "losses": self._losses.tolist(),
-            "updates": self._updates,
-        }
-        with written_atomically(checkpoints / f"step-{self.step:07d}") as partial:
-            partial.mkdir()
-            self.agent.save_training_state(partial / "agent.safetensors")
-            metadata = {"state": json.dumps(state)}
-            save_file(arrays, partial / "trainer.safetensors", metadata=metadata)
-        for old in sorted(checkpoints.glob("step-*"))[:-2]:  # keep the last two
-            shutil.rmtree(old)
-
-    @classmethod
-    def resume(cls, out: Path) -> Trainer:
-        """The trainer as it stood at the last complete checkpoint of the run in ``out``."""
-        checkpoints = sorted((out / "checkpoints").glob("step-*"))
-        if not checkpoints:
-            raise FileNotFoundError(f"no checkpoint to resume from in {out / 'checkpoints'}")
-        saved = json.loads((out / "config.json").read_text())
-        config = TrainConfig(**saved["train"])
-        control = ControlConfig(**saved["control"])
-        agent = DDPG.load_training_state(checkpoints[-1] / "agent.safetensors")
-        trainer = cls(config, agent, control)
-        path = checkpoints[-1] / "trainer.safetensors"
-        with safe_open(path, "np") as f:
-            arrays = {name: f.get_tensor(name) for name in f.keys()}
-            state = json.loads(f.metadata()["state"])
-        set_env_state(trainer.env, {k[4:]: v for k, v in arrays.items() if k.startswith("env.")})
-        trainer.observation = trainer.env.task.get_observation(trainer.env.physics)
-        trainer.history[:] = arrays["history"]
-        trainer.step = state["step"]
-        trainer.bring_down.upright_steps = state["upright_steps"]
-        trainer.counters = state["counters"]
-        trainer.minutes = state["minutes"]
-        trainer.trials = [
-            {**entry, "series": training_log.trial_from_array(arrays[f"trial.{i}"], entry)}
-            for i, entry in enumerate(state["trials"])
-        ]
-        trainer._losses = np.array(state["losses"])
-        trainer._updates = state["updates"]
-        return trainer
-
-
-def write_config(out: Path, config: TrainConfig, agent: DDPGConfig, control: ControlConfig):
-    text = json.dumps(
-        {
-            "train": dataclasses.asdict(config),
-            "agent": json.loads(agent.to_json()),
-            "control": dataclasses.asdict(control),
-        },
-        indent=2,
-    )
-    write_text_atomically(out / "config.json", text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -286,8 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume",
         type=Path,
         metavar="RUN_DIR",
-        help="continue the run in RUN_DIR exactly from its last checkpoint "
-        "(its saved configuration is used; other options are ignored)",
+        help="continue the run in RUN_DIR exactly from its last checkpoint, direct or CAN "
+        "(its saved configuration is used; of the other options only --realtime and "
+        "--no-progress apply)",
     )
     parser.add_argument(
         "--eval-every",
@@ -331,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _configs(args: argparse.Namespace, control: ControlConfig):
     """(TrainConfig, DDPGConfig, LinkConfig or None for --link direct) from the options; a
-    ValueError or FileNotFoundError names what is wrong."""
+    ValueError or FileNotFoundError names what is wrong (the model is loaded to check it)."""
     config = TrainConfig(
         model=str(args.model),
         minutes=args.minutes,
@@ -341,14 +131,15 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
         checkpoint_every_minutes=args.checkpoint_every,
         bring_down_after_upright_s=args.bring_down_after,
     )
-    twin.models.find(config.model)
+    twin.models.load(config.model)
     agent = DDPGConfig(
-        **dict(args.agent), total_steps=config.steps, seed=config.seed, dt_s=control.dt_s
+        **dict(args.agent),
+        total_steps=config.steps(control.dt_s),
+        seed=config.seed,
+        dt_s=control.dt_s,
     )
     if args.link != "can":
         return config, agent, None
-    from twin.can.link import LinkConfig  # here: it imports this module
-
     link = LinkConfig(
         dsp=DSPConfig(**dict(args.dsp)),
         ecd=ECDConfig(**dict(args.ecd)),
@@ -357,44 +148,81 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
     return config, agent, link
 
 
+def _source(
+    config: TrainConfig,
+    agent: DDPG,
+    control: ControlConfig,
+    link: LinkConfig | None,
+    *,
+    realtime: bool,
+    made_by: str,
+) -> StepSource:
+    """The run's step source: the twin directly (``link`` None), or the CAN link."""
+    if link is None:
+        return DirectSource(config, agent, control)
+    return CanSource(config, agent, control, link, realtime=realtime, made_by=made_by)
+
+
+def _resumed(run_dir: Path, *, realtime: bool, made_by: str) -> Trainer:
+    """The trainer of the run in ``run_dir`` as its last checkpoint left it; InputError if
+    there is no such run, no checkpoint, one that does not fit, or nothing left to do."""
+    saved = read_config(run_dir)
+    link = None
+    if "link" in saved:
+        try:
+            link = LinkConfig.from_dict(saved["link"])
+        except (TypeError, ValueError) as error:
+            raise InputError(f"{run_dir / 'config.json'}: invalid link section: {error}") from None
+    if realtime and link is None:
+        raise InputError(f"--realtime needs --link can; the run in {run_dir} is a direct one")
+    checkpoint = last_checkpoint(run_dir)
+    agent = DDPG.load_training_state(checkpoint / "agent.safetensors")
+    if agent.config != saved["agent"]:
+        raise InputError(f"{checkpoint}: its agent is not configured as the run's config.json")
+    source = _source(
+        saved["train"], agent, saved["control"], link, realtime=realtime, made_by=made_by
+    )
+    trainer = Trainer(source)
+    trainer.restore(checkpoint)
+    if trainer.finished:
+        raise InputError(f"the run in {run_dir} has finished its {trainer.steps} steps")
+    return trainer
+
+
 def main(argv: list[str] | None = None) -> Path:
     parser = build_parser()
     args = parser.parse_args(argv)
-    for name in ("realtime", "ecd", "dsp", "faults"):
+    for name in ("ecd", "dsp", "faults"):
         if getattr(args, name) and args.link != "can":
             parser.error(f"--{name} needs --link can")
-    if args.resume is not None:
-        if args.link != "direct":
-            parser.error("--resume continues direct runs only")
-        out = args.resume
-        trainer = Trainer.resume(out)
-    else:
-        control = ControlConfig()
-        try:  # every configuration error before anything is written
-            config, agent_config, link = _configs(args, control)
-        except (ValueError, FileNotFoundError) as error:
-            parser.error(str(error))
-        out = args.out or timestamped_output(Path(config.model).stem, f"seed{config.seed}")
-        out.mkdir(parents=True, exist_ok=True)
-        write_config(out, config, agent_config, control)
-        if link is not None:
-            from twin.can.link import CanTrainer  # here: it imports this module
-
-            trainer = CanTrainer(
+    if args.realtime and args.link != "can" and args.resume is None:
+        parser.error("--realtime needs --link can")
+    made_by = training_log.command_line("twin.train", argv)
+    with user_errors_reported(parser):
+        if args.resume is not None:
+            out = args.resume
+            trainer = _resumed(out, realtime=args.realtime, made_by=made_by)
+        else:
+            control = ControlConfig()
+            try:  # every configuration error before anything is written
+                config, agent_config, link = _configs(args, control)
+            except (ValueError, FileNotFoundError) as error:
+                parser.error(str(error))
+            out = args.out or timestamped_output(Path(config.model).stem, f"seed{config.seed}")
+            source = _source(
                 config,
                 DDPG(agent_config),
                 control,
                 link,
                 realtime=args.realtime,
-                made_by=training_log.command_line("twin.train", argv),
+                made_by=made_by,
             )
-        else:
-            trainer = Trainer(config, DDPG(agent_config), control)
-    trainer.run(out, progress=not args.no_progress)
-    final = trainer.trials[-1]
+            trainer = Trainer(source)
+        trainer.run(out, progress=not args.no_progress)
+    final, last_minute = trainer.trials[-1], trainer.minutes[-1]
     print(
         f"{out}: swing-up {final['swing_up_time_s']} s, held {final['held']}, "
-        f"hard-limit hits {trainer.counters['hard_limit_hits']}"
+        f"hard-limit hits {last_minute['hard_limit_hits']}"
     )
     return out
 

@@ -83,8 +83,8 @@ def swing_up_time_s(t_s: np.ndarray, theta_rad: np.ndarray) -> tuple[float | Non
 
 
 class BringDown:
-    """The teacher's bring-down (``twin.train``): fires once the pole has been upright without a
-    break for ``after_s`` (0: never), then counts afresh."""
+    """The teacher's bring-down (the trainer's and the DSP emulator's): fires once the pole has
+    been upright without a break for ``after_s`` (0: never), then counts afresh."""
 
     def __init__(self, after_s: float, dt_s: float):
         self.after_steps = round(after_s / dt_s) if after_s > 0 else None
@@ -96,5 +96,27 @@ class BringDown:
         self.upright_steps = self.upright_steps + 1 if upright else 0
         if self.after_steps is not None and self.upright_steps >= self.after_steps:
             self.upright_steps = 0
+            return True
+        return False
+
+
+class PlantRestarts:
+    """Whether a continuing run restarts the twin from hanging rest after a step: at the hard
+    limit (the episode's end) or at the bring-down, each counted into ``counters``
+    (``hard_limit_hits``, ``bring_downs``)."""
+
+    def __init__(self, bring_down_after_s: float, dt_s: float, counters: dict[str, int]):
+        self.bring_down = BringDown(bring_down_after_s, dt_s)
+        self.counters = counters
+        for name in ("hard_limit_hits", "bring_downs"):
+            counters.setdefault(name, 0)
+
+    def __call__(self, time_step) -> bool:
+        """Count the step ``time_step`` (a dm_env.TimeStep); True if the twin restarts now."""
+        if time_step.last():
+            self.counters["hard_limit_hits"] += 1
+            return True
+        if self.bring_down(time_step.observation):
+            self.counters["bring_downs"] += 1
             return True
         return False

@@ -18,8 +18,8 @@ bound; python-can and cantools have no such helper, hence ``frame_bits``.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import heapq
-import itertools
 import uuid
 from dataclasses import dataclass, field
 
@@ -34,6 +34,21 @@ def frame_bits(data_bytes: int) -> int:
     if not 0 <= data_bytes <= 8:
         raise ValueError(f"a classic CAN frame carries 0..8 data bytes, not {data_bytes}")
     return 8 * data_bytes + 47 + (34 + 8 * data_bytes - 1) // 4
+
+
+def frame_state(frame: can.Message) -> list:
+    """A classic frame as JSON values, for checkpoints: [timestamp, id, data as hex]."""
+    return [frame.timestamp, frame.arbitration_id, bytes(frame.data).hex()]
+
+
+def frame_from_state(state: list) -> can.Message:
+    timestamp, arbitration_id, data = state
+    return can.Message(
+        timestamp=timestamp,
+        arbitration_id=arbitration_id,
+        data=bytes.fromhex(data),
+        is_extended_id=False,
+    )
 
 
 @dataclass
@@ -80,26 +95,68 @@ class SimulatedBus:
         self.now_s = 0.0
         self.stats = BusStats(window_s)
         self.listeners: list[can.Listener] = []
+        self._nodes: list[NodeBus] = []
         self._free_at_s = 0.0
-        self._sequence = itertools.count()
-        self._arrivals: collections.deque = collections.deque()  # (t, seq, frame, wire)
-        self._ready: list = []  # heap of (id, seq, t, frame, wire): candidates for arbitration
-        self._on_wire: tuple | None = None  # (end_s, frame, wire)
+        self._sequence = 0  # of the next frame queued: FIFO among equal ids
+        self._arrivals: collections.deque = collections.deque()  # (t, seq, frame, sender)
+        self._ready: list = []  # heap of (id, seq, t, frame, sender): candidates for arbitration
+        self._on_wire: tuple | None = None  # (end_s, frame, sender)
 
     def attach(self) -> NodeBus:
-        return NodeBus(self)
+        self._nodes.append(NodeBus(self))
+        return self._nodes[-1]
 
     @property
     def queued(self) -> int:
         """Frames waiting for the bus (not counting the one on the wire)."""
         return len(self._arrivals) + len(self._ready)
 
-    def enqueue(self, frame: can.Message, wire: can.BusABC) -> None:
-        """Queue ``frame`` from the node whose virtual bus is ``wire``, at the current time."""
+    def enqueue(self, frame: can.Message, sender: NodeBus) -> None:
+        """Queue ``frame`` from the node ``sender``, at the current time."""
         if frame.is_extended_id or frame.is_fd or len(frame.data) > 8:
             raise ValueError(f"not a classic 11-bit frame: {frame}")
-        self._arrivals.append((self.now_s, next(self._sequence), frame, wire))
+        self._arrivals.append((self.now_s, self._sequence, frame, sender))
+        self._sequence += 1
         self.stats.max_queued = max(self.stats.max_queued, self.queued)
+
+    def get_state(self) -> dict:
+        """What ``set_state`` needs to go on bit for bit: the clock, the statistics and every
+        frame queued, on the wire, or delivered to a node and not yet received by it."""
+        node = self._nodes.index
+        on_wire = self._on_wire
+        return {
+            "now_s": self.now_s,
+            "epoch_s": self.epoch_s,
+            "free_at_s": self._free_at_s,
+            "sequence": self._sequence,
+            "stats": dataclasses.asdict(self.stats)
+            | {"max_wait_s": [*self.stats.max_wait_s.items()]},
+            "arrivals": [[t, seq, frame_state(f), node(n)] for t, seq, f, n in self._arrivals],
+            "ready": [[i, seq, t, frame_state(f), node(n)] for i, seq, t, f, n in self._ready],
+            "on_wire": None
+            if on_wire is None
+            else [on_wire[0], frame_state(on_wire[1]), node(on_wire[2])],
+            "delivered": [[frame_state(f) for f in n.delivered()] for n in self._nodes],
+        }
+
+    def set_state(self, state: dict) -> None:
+        """The bus as ``get_state`` found it, on a bus with as many nodes attached, in order."""
+        nodes = self._nodes
+        self.now_s, self.epoch_s = state["now_s"], state["epoch_s"]
+        self._free_at_s, self._sequence = state["free_at_s"], state["sequence"]
+        stats = state["stats"]
+        self.stats = BusStats(**stats | {"max_wait_s": dict(stats["max_wait_s"])})
+        self._arrivals = collections.deque(
+            (t, seq, frame_from_state(f), nodes[n]) for t, seq, f, n in state["arrivals"]
+        )
+        self._ready = [  # in the saved order, which is a heap
+            (i, seq, t, frame_from_state(f), nodes[n]) for i, seq, t, f, n in state["ready"]
+        ]
+        if (on_wire := state["on_wire"]) is not None:
+            on_wire = (on_wire[0], frame_from_state(on_wire[1]), nodes[on_wire[2]])
+        self._on_wire = on_wire
+        for node, frames in zip(nodes, state["delivered"], strict=True):
+            node.deliver_again([frame_from_state(f) for f in frames])
 
     def advance(self, until_s: float) -> None:
         """Run the bus up to ``until_s``: arbitrate, transmit and deliver in time order."""
@@ -107,12 +164,12 @@ class SimulatedBus:
             raise ValueError(f"time runs forward: {until_s} < {self.now_s}")
         while True:
             if self._on_wire is not None:
-                end_s, frame, wire = self._on_wire
+                end_s, frame, sender = self._on_wire
                 if end_s > until_s:
                     break
                 self._on_wire = None
                 frame.timestamp = self.epoch_s + end_s
-                wire.send(frame)
+                sender.wire.send(frame)
                 for listener in self.listeners:
                     listener.on_message_received(frame)
                 continue
@@ -122,17 +179,17 @@ class SimulatedBus:
             if not self._ready:
                 start_s = max(start_s, self._arrivals[0][0])
             while self._arrivals and self._arrivals[0][0] <= start_s:
-                t_s, sequence, frame, wire = self._arrivals.popleft()
-                heapq.heappush(self._ready, (frame.arbitration_id, sequence, t_s, frame, wire))
-            _, _, queued_s, frame, wire = heapq.heappop(self._ready)
-            self._transmit(frame, wire, start_s, queued_s)
+                t_s, sequence, frame, sender = self._arrivals.popleft()
+                heapq.heappush(self._ready, (frame.arbitration_id, sequence, t_s, frame, sender))
+            _, _, queued_s, frame, sender = heapq.heappop(self._ready)
+            self._transmit(frame, sender, start_s, queued_s)
         self.now_s = until_s
 
-    def _transmit(self, frame: can.Message, wire, start_s: float, queued_s: float) -> None:
+    def _transmit(self, frame: can.Message, sender, start_s: float, queued_s: float) -> None:
         bits = frame_bits(len(frame.data))
         duration_s = bits / self.bitrate_bps
         self._free_at_s = start_s + duration_s
-        self._on_wire = (self._free_at_s, frame, wire)
+        self._on_wire = (self._free_at_s, frame, sender)
         stats = self.stats
         stats.frames += 1
         stats.bits += bits
@@ -152,16 +209,29 @@ class NodeBus(can.BusABC):
 
     def __init__(self, medium: SimulatedBus):
         self._medium = medium
-        self._wire = can.Bus(interface="virtual", channel=medium.channel, preserve_timestamps=True)
+        #: The node's own python-can virtual bus: what it sends reaches the other nodes.
+        self.wire = can.Bus(interface="virtual", channel=medium.channel, preserve_timestamps=True)
         super().__init__(channel=medium.channel)
         self.channel_info = f"simulated {medium.bitrate_bps} bit/s CAN on {medium.channel}"
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._medium.enqueue(msg, self._wire)
+        self._medium.enqueue(msg, self)
+
+    def delivered(self) -> list[can.Message]:
+        """The frames delivered to this node that it has not received yet (its virtual bus's
+        receive queue, read in place)."""
+        return list(self.wire.queue.queue)
+
+    def deliver_again(self, frames: list[can.Message]) -> None:
+        """Put ``frames`` back into the receive queue, as ``delivered`` listed them."""
+        if not self.wire.queue.empty():
+            raise ValueError("deliver_again: the node has frames waiting already")
+        for frame in frames:
+            self.wire.queue.put(frame)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        return self._wire.recv(timeout), False
+        return self.wire.recv(timeout), False
 
     def shutdown(self) -> None:
         super().shutdown()
-        self._wire.shutdown()
+        self.wire.shutdown()

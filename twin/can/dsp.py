@@ -31,6 +31,7 @@ these machines under load, and getrusage counts in scheduler ticks.)
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -48,7 +49,8 @@ from twin.can import protocol
 from twin.can.protocol import STEP_MODULO, FrameError, Mode
 from twin.can.weights import WeightReceiver, WeightSet, WeightSetError
 from twin.config import ControlConfig
-from twin.trial import BringDown
+from twin.snapshot import get_env_state, set_env_state
+from twin.trial import PlantRestarts
 
 log = logging.getLogger(__name__)
 
@@ -111,14 +113,13 @@ class DSP:
         )
         self.noise = OUNoise(actor.ou_mu, control.dt_s, config.noise_seed)
         self.actor: NumpyActor | None = None
+        self._actor_params: np.ndarray | None = None  # the flat float32 vector it is built on
         self.commanded, self.sigma = Mode.STOP, 0.0
         self.mode = Mode.STOP
         self.heartbeat_lost = True
         self.step = 0  # k, not wrapped
         self.counters = dict.fromkeys(
             (
-                "hard_limit_hits",
-                "bring_downs",
                 "rejected_frames",
                 "rejected_sets",
                 "non_finite_actions",
@@ -132,7 +133,7 @@ class DSP:
         self._command: tuple[float, float] | None = None  # EcdCommand: (v* [m/s], arrived)
         self._observation = env.reset().observation
         self._restart_pending = False
-        self._bring_down = BringDown(config.bring_down_after_upright_s, self.dt_s)
+        self._restarts = PlantRestarts(config.bring_down_after_upright_s, self.dt_s, self.counters)
         self._heartbeat = protocol.Cycle("DspHeartbeat")
         self._heartbeat_counter = 0
         self._max_compute_s = 0.0  # since the last heartbeat
@@ -162,7 +163,7 @@ class DSP:
         self._send_state(self._observation)
         time_step = self._plant(lambda: self.env.step([a]))
         self._send_command(a, time_step)
-        self._restart_pending = self._plant_restarts(time_step)
+        self._restart_pending = self._restarts(time_step)
         self._observation = time_step.observation
         self.step += 1
         for signals in self.receiver.nacks(now_s):
@@ -172,6 +173,55 @@ class DSP:
         self._max_compute_s = max(self._max_compute_s, compute_s)
         self.counters["overruns"] += compute_s > self.dt_s
         return Tick(self.mode, a, time_step, compute_s)
+
+    def get_state(self) -> dict:
+        """Everything the DSP carries from one tick to the next, the twin's snapshot and the
+        actor's weights included, for checkpoints (the boot counter too: a restart moves it)."""
+        return {
+            "boot": self.config.boot,
+            "env": get_env_state(self.env),
+            "receiver": self.receiver.get_state(),
+            "noise": self.noise.get_state(),
+            "actor_params": self._actor_params,
+            "commanded": int(self.commanded),
+            "sigma": self.sigma,
+            "mode": int(self.mode),
+            "heartbeat_lost": self.heartbeat_lost,
+            "step": self.step,
+            "counters": dict(self.counters),
+            "accepted": self.accepted,
+            "last_heartbeat_s": self._last_heartbeat_s,
+            "command": self._command,
+            "restart_pending": self._restart_pending,
+            "upright_steps": self._restarts.bring_down.upright_steps,
+            "heartbeat": self._heartbeat.get_state(),
+            "heartbeat_counter": self._heartbeat_counter,
+            "max_compute_s": self._max_compute_s,
+        }
+
+    def set_state(self, state: dict) -> None:
+        """The DSP as ``get_state`` found it (its twin restored in place)."""
+        self.config = dataclasses.replace(self.config, boot=state["boot"])
+        set_env_state(self.env, state["env"])
+        self._observation = self.env.task.get_observation(self.env.physics)
+        self.receiver.set_state(state["receiver"])
+        self.noise.set_state(state["noise"])
+        self.actor, self._actor_params = None, None
+        if state["actor_params"] is not None:
+            self._use_actor(state["actor_params"])
+        self.commanded, self.sigma = Mode(state["commanded"]), state["sigma"]
+        self.mode, self.heartbeat_lost = Mode(state["mode"]), state["heartbeat_lost"]
+        self.step = state["step"]
+        self.counters.clear()
+        self.counters.update(state["counters"])
+        self.accepted = [tuple(entry) for entry in state["accepted"]]
+        self._last_heartbeat_s = state["last_heartbeat_s"]
+        self._command = None if state["command"] is None else tuple(state["command"])
+        self._restart_pending = state["restart_pending"]
+        self._restarts.bring_down.upright_steps = state["upright_steps"]
+        self._heartbeat.set_state(state["heartbeat"])
+        self._heartbeat_counter = state["heartbeat_counter"]
+        self._max_compute_s = state["max_compute_s"]
 
     def _plant(self, run):
         """``run()`` (the twin), its time kept out of the step's compute time."""
@@ -208,11 +258,15 @@ class DSP:
         elif name == "WeightsCommit":
             accepted = self.receiver.commit(signals["Version"], signals["Crc32"])
         if accepted is not None:
-            c = self.actor_config
-            self.actor = NumpyActor.from_flat(
-                accepted.params, c.actor_sizes, c.leaky_alpha, c.actor_output_bound
-            )
+            self._use_actor(accepted.params)
             self.accepted.append((accepted.version, accepted.begun_s, now_s))
+
+    def _use_actor(self, params: np.ndarray) -> None:
+        c = self.actor_config
+        self._actor_params = params
+        self.actor = NumpyActor.from_flat(
+            params, c.actor_sizes, c.leaky_alpha, c.actor_output_bound
+        )
 
     def _mode_in_effect(self, now_s: float) -> Mode:
         last = self._last_heartbeat_s
@@ -267,16 +321,6 @@ class DSP:
         self.bus.send(protocol.encode("DspAction", header | action))
         reward = {"R": time_step.reward, "Region": int(observation["region"])}
         self.bus.send(protocol.encode("DspReward", header | reward))
-
-    def _plant_restarts(self, time_step) -> bool:
-        """Whether the twin restarts before the next step: hard limit, or the bring-down."""
-        if time_step.last():
-            self.counters["hard_limit_hits"] += 1
-            return True
-        if self._bring_down(time_step.observation):
-            self.counters["bring_downs"] += 1
-            return True
-        return False
 
     def _send_heartbeat(self, now_s: float) -> None:
         if not self._heartbeat.due(now_s):

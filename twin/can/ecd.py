@@ -121,6 +121,42 @@ class ECD:
         self._losses, self._loss_count = np.zeros(2), 0
         return taken
 
+    def get_state(self) -> dict:
+        """Everything the ECD carries between polls but its agent (which the trainer saves):
+        transitions in assembly, the transfer in progress, counters, credit, cycles."""
+        return {
+            "assembler": self.assembler.get_state(),
+            "sender": self.sender.get_state(),
+            "status": self._status.get_state(),
+            "mode": int(self.mode),
+            "learning": self.learning,
+            "step": self.step,
+            "version": self.version,
+            "final_version": self.final_version,
+            "dsp_boot": self.dsp_boot,
+            "dsp_version": self.dsp_version,
+            "transfers": self.transfers,
+            "counters": dict(self.counters),
+            "losses": self._losses.tolist(),
+            "loss_count": self._loss_count,
+            "credit": self._credit,
+            "last_poll_s": self._last_poll_s,
+            "next_transfer_s": self._next_transfer_s,
+        }
+
+    def set_state(self, state: dict) -> None:
+        self.assembler.set_state(state["assembler"])
+        self.sender.set_state(state["sender"])
+        self._status.set_state(state["status"])
+        self.mode, self.learning, self.step = Mode(state["mode"]), state["learning"], state["step"]
+        self.version, self.final_version = state["version"], state["final_version"]
+        self.dsp_boot, self.dsp_version = state["dsp_boot"], state["dsp_version"]
+        self.transfers = [tuple(entry) for entry in state["transfers"]]
+        self.counters = dict(state["counters"])
+        self._losses, self._loss_count = np.array(state["losses"]), state["loss_count"]
+        self._credit, self._last_poll_s = state["credit"], state["last_poll_s"]
+        self._next_transfer_s = state["next_transfer_s"]
+
     def _handle(self, name: str, signals: dict, now_s: float) -> None:
         if name in STEP_FRAMES:
             for transition in self.assembler.add(name, signals):

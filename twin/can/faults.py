@@ -16,6 +16,8 @@ from dataclasses import dataclass, fields
 import can
 import numpy as np
 
+from twin.can.bus import frame_from_state, frame_state
+
 FAULTS = ("drop", "corrupt", "delay", "reorder", "duplicate")
 
 
@@ -83,6 +85,21 @@ class FaultyBus(can.BusABC):
         if self._held is not None:
             held, self._held = self._held, None
             self.inner.send(held)
+
+    def get_state(self) -> dict:
+        """Counts, the generator and the frames held back, for checkpoints."""
+        return {
+            "counts": dict(self.counts),
+            "rng": self._rng.bit_generator.state,
+            "delayed": [[at_s, frame_state(msg)] for at_s, msg in self._delayed],
+            "held": None if self._held is None else frame_state(self._held),
+        }
+
+    def set_state(self, state: dict) -> None:
+        self.counts = dict(state["counts"])
+        self._rng.bit_generator.state = state["rng"]
+        self._delayed = [(at_s, frame_from_state(msg)) for at_s, msg in state["delayed"]]
+        self._held = None if state["held"] is None else frame_from_state(state["held"])
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         self._release_delayed()

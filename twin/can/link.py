@@ -9,28 +9,33 @@ step k by then, a weight transfer notwithstanding, since they win arbitration. T
 are python-can messages on python-can buses throughout; ``--realtime`` paces the loop to the
 wall clock. Against the rig, the ECD (ecd.py) runs on ``can.Bus(interface="socketcan")``.
 
-``CanTrainer`` is the direct trainer (twin.train.Trainer: loop, per-minute metrics,
-noise-free trials of the learner's actor, outputs) with its step taken through the link.
-Besides the trainer's outputs, a run writes into ``logs/<run>/``:
+``CanSource`` is the trainer's step source (twin.trainer.StepSource) for this: a training
+step is a control period in train mode, the learner's actor is what the trainer evaluates and
+saves. Besides the trainer's outputs, a run writes into ``logs/<run>/``:
 
-- ``bus.blf``: every frame on the bus (python-can's BLF writer), timestamped with the run's
-  wall-clock start plus simulated time;
-- ``bus.json`` beside it, written first: ``"synthetic": true`` and how the log was made (the
-  command, model, seed, link configuration), the convention of the project's synthetic
-  recordings (twin.can.bus_log.metadata_path), so that no reader takes it for the rig's;
+- ``bus.blf``, ``bus-2.blf``, ...: every frame on the bus (python-can's BLF writer), in parts
+  split at the checkpoints (log_parts.py), timestamped with the run's wall-clock start plus
+  simulated time;
+- ``bus.json`` (``bus-2.json``, ...) beside each part, written first: ``"synthetic": true``
+  and how the log was made (the command, model, seed, link configuration), the convention of
+  the project's synthetic recordings (twin.can.bus_log.metadata_path), so that no reader
+  takes it for the rig's;
 - in ``train.rrd``, under /can and in a tab "CAN bus": bus load per second, the actor version
   the DSP runs, its compute time per step, weight-transfer durations, frames dropped by
   faults and transitions lost, on its ``sim_time`` timeline (training time; the start-up
   before the first actor arrives is negative, the final actor's deployment after the end);
 - a ``bus`` entry in each line of ``metrics.jsonl`` with the minute's figures.
 
-A CAN run writes no resumable checkpoints: the bus, DSP and ECD states are not saved.
+Its checkpoints hold, besides the agent, the whole link (``Link.get_state``: the bus with every
+frame queued, on the wire or delivered and not yet read, the fault injectors, the DSP with its
+twin and actor, the ECD's transitions in assembly and transfer in progress) and the bus log's
+parts so far: ``--resume`` continues bit for bit, as for a direct run.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import json
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -43,18 +48,18 @@ import rerun.blueprint as rrb
 from agents.ddpg import DDPG
 from twin import training_log
 from twin.can.bus import SimulatedBus
-from twin.can.bus_log import metadata_path
 from twin.can.dsp import DSP, DSPConfig, Tick
 from twin.can.ecd import ECD, ECDConfig
 from twin.can.faults import Faults, FaultyBus
+from twin.can.log_parts import LogParts
 from twin.can.protocol import BOOT_MODULO, Mode
 from twin.config import ControlConfig
-from twin.files import write_text_atomically, written_atomically
-from twin.train import TrainConfig, Trainer, write_config
+from twin.trainer import Step, StepSource, TrainConfig, training_env
 
 #: Per-tick series of train.rrd under /can.
 TICK_SERIES = ("dsp/actor_version", "dsp/compute_us", "dsp/mode", "faults/dropped", "ecd/lost")
 _STALL_S = 60.0  # simulated time without a training step that counts as a broken link
+_RESTARTS = ("hard_limit_hits", "bring_downs")  # the DSP's counters of the twin's restarts
 
 
 @dataclass(frozen=True)
@@ -70,6 +75,12 @@ class LinkConfig:
     def __post_init__(self) -> None:
         if not 0 < self.ecd_phase < 1:
             raise ValueError(f"LinkConfig.ecd_phase must lie in (0, 1), got {self.ecd_phase}")
+
+    @classmethod
+    def from_dict(cls, saved: dict) -> LinkConfig:
+        """The configuration ``dataclasses.asdict`` made ``saved`` of (config.json's link)."""
+        nodes = {"dsp": DSPConfig, "ecd": ECDConfig, "faults": Faults}
+        return cls(**{k: nodes[k](**v) if k in nodes else v for k, v in saved.items()})
 
 
 class Link:
@@ -129,6 +140,29 @@ class Link:
         for bus in self.node_buses:
             bus.shutdown()
 
+    def get_state(self) -> dict:
+        """Both nodes, the bus and the faults, for checkpoints (the ECD's agent aside)."""
+        faulty = [bus.get_state() for bus in self.node_buses if isinstance(bus, FaultyBus)]
+        return {
+            "period": self.period,
+            "bus": self.bus.get_state(),
+            "faults": faulty,
+            "dsp": self.dsp.get_state(),
+            "ecd": self.ecd.get_state(),
+        }
+
+    def set_state(self, state: dict) -> None:
+        """The link as ``get_state`` found it, on a link of the same configuration."""
+        self.period = state["period"]
+        self.bus.set_state(state["bus"])
+        faulty = [bus for bus in self.node_buses if isinstance(bus, FaultyBus)]
+        for bus, saved in zip(faulty, state["faults"], strict=True):
+            bus.set_state(saved)
+        self.dsp.set_state(state["dsp"])
+        self.ecd.set_state(state["ecd"])
+        if self._wall_start_s is not None:  # paced from here on
+            self._wall_start_s = time.monotonic() - self.now_s
+
     def _node_bus(self, offset: int) -> can.BusABC:
         bus = self.bus.attach()
         faults = self.config.faults
@@ -143,8 +177,12 @@ class Link:
         self.bus.advance(t_s)
 
 
-class CanTrainer(Trainer):
-    """The direct trainer with each step taken through the DSP emulator, the bus and the ECD."""
+class CanSource(StepSource):
+    """The trainer's steps through the DSP emulator, the bus and the ECD.
+
+    The DSP's bring-down and exploration-noise seed are the run's (``config``). ``made_by``:
+    what made the run, for the bus log's sidecars (``twin.train`` passes its command).
+    """
 
     def __init__(
         self,
@@ -152,10 +190,10 @@ class CanTrainer(Trainer):
         agent: DDPG,
         control: ControlConfig,
         link: LinkConfig = LinkConfig(),
+        *,
         realtime: bool = False,
-        made_by: str = "twin.can.link.CanTrainer",
+        made_by: str = "twin.can.link.CanSource",
     ):
-        """``made_by``: what made the run, for bus.json (``twin.train`` passes its command)."""
         super().__init__(config, agent, control)
         dsp = dataclasses.replace(
             link.dsp,
@@ -163,33 +201,41 @@ class CanTrainer(Trainer):
             noise_seed=config.seed,
         )
         self.link_config = dataclasses.replace(link, dsp=dsp)
-        self.realtime, self.made_by = realtime, made_by
-        self.link: Link | None = None
+        self.link = Link(
+            training_env(config, control),
+            agent,
+            control,
+            self.link_config,
+            epoch_s=time.time(),
+            realtime=realtime,
+        )
+        self.log = LogParts(self._log_metadata(made_by))
         self.ticks: dict[str, list[float]] = {name: [] for name in ("t_s", *TICK_SERIES)}
         self.train_start_s: float | None = None  # link time of the first training step
         self._minute_start = {"tick": 0, "busy_s": 0.0, "t_s": 0.0}
 
-    def run(self, out: Path, progress: bool = True) -> None:
-        self._write_config(out)
-        self._write_bus_metadata(out)
-        self.link = Link(
-            self.env,
-            self.agent,
-            self.control,
-            self.link_config,
-            epoch_s=time.time(),
-            realtime=self.realtime,
-        )
-        with written_atomically(out / "bus.blf") as partial:
-            logger = can.Logger(partial)
-            self.link.bus.listeners.append(logger)
-            try:
-                super().run(out, progress)
-                self._deploy()
-            finally:
-                logger.stop()
-                self.link.close()
-        training_log.write_outputs(out, self)  # with the final actor's deployment
+    def config_sections(self) -> dict:
+        return {"link": dataclasses.asdict(self.link_config)}
+
+    @contextlib.contextmanager
+    def running(self, out: Path) -> Iterator[None]:
+        """The bus logged into ``out`` meanwhile; the link is closed at the end."""
+        self.log.start(out)
+        self.link.bus.listeners.append(self.log)
+        try:
+            yield
+        except BaseException as error:
+            self.log.abandon(error)
+            raise
+        else:
+            self.log.end_part()
+        finally:
+            self.link.bus.listeners.remove(self.log)
+            self.link.close()
+
+    def before_checkpoint(self) -> None:
+        """The bus log's part up to here, complete."""
+        self.log.end_part()
 
     def extra_series(self) -> Iterator[tuple[str, np.ndarray, np.ndarray]]:
         """The bus's series under /can, on train.rrd's sim_time (step k at (k + 1)·T_s)."""
@@ -216,7 +262,7 @@ class CanTrainer(Trainer):
         )
         return (rrb.Vertical(*views, name="CAN bus"),)
 
-    def advance(self) -> None:
+    def step(self, k: int) -> Step:
         """Control periods until one in train mode; that one is the training step."""
         link = self.link
         give_up_s = link.now_s + _STALL_S
@@ -230,23 +276,41 @@ class CanTrainer(Trainer):
         if self.train_start_s is None:
             self.train_start_s = self.ticks["t_s"][-1]
         time_step = tick.time_step
-        self.history[self.step] = training_log.step_row(
-            time_step.observation, tick.a, time_step.reward
-        )
+        row = training_log.step_row(time_step.observation, tick.a, time_step.reward)
         losses, count = link.ecd.take_losses()
-        self._losses += losses
-        self._updates += count
-        for name in ("hard_limit_hits", "bring_downs"):
-            self.counters[name] = link.dsp.counters[name]
-        self.step += 1
+        return Step(row, losses, count)
 
-    def close_minute(self, wall_s: float) -> None:
-        """The trainer's minute line, plus the bus figures of the minute under "bus"."""
-        self.counters["bus"] = self._minute_bus_figures()
-        super().close_minute(wall_s)
+    def minute_figures(self) -> dict:
+        """The DSP's restarts so far, and the bus figures of the minute under "bus"."""
+        counters = self.link.dsp.counters
+        return {name: counters[name] for name in _RESTARTS} | {"bus": self._minute_bus_figures()}
 
-    def save_checkpoint(self, out: Path) -> None:
-        """None for a CAN run: the bus, DSP and ECD states are not saved, so it cannot resume."""
+    def finish(self) -> None:
+        """After training: the final actor to the DSP, which then runs it (run mode)."""
+        link = self.link
+        link.ecd.finish()
+        give_up_s = link.now_s + self.link_config.deploy_timeout_s
+        while not link.ecd.deployed and link.now_s < give_up_s:
+            self._tick()
+
+    def get_state(self) -> dict:
+        return {
+            "link": self.link.get_state(),
+            "ticks": {name: np.array(values) for name, values in self.ticks.items()},
+            "train_start_s": self.train_start_s,
+            "minute_start": self._minute_start,
+            "log_parts": self.log.done,
+            "made_by": self.log.metadata["made_by"],
+        }
+
+    def set_state(self, state: dict) -> None:
+        """As ``get_state`` found it; the bus log goes on with the part after the saved ones,
+        made by the run's first command."""
+        self.link.set_state(state["link"])
+        self.ticks = {name: values.tolist() for name, values in state["ticks"].items()}
+        self.train_start_s = state["train_start_s"]
+        self._minute_start = state["minute_start"]
+        self.log = LogParts(self._log_metadata(state["made_by"]), done=state["log_parts"])
 
     def _tick(self) -> Tick:
         link = self.link
@@ -264,14 +328,6 @@ class CanTrainer(Trainer):
             self.ticks[name].append(value)
         return tick
 
-    def _deploy(self) -> None:
-        """After training: the final actor to the DSP, which then runs it (run mode)."""
-        link = self.link
-        link.ecd.finish()
-        give_up_s = link.now_s + self.link_config.deploy_timeout_s
-        while not link.ecd.deployed and link.now_s < give_up_s:
-            self._tick()
-
     def _minute_bus_figures(self) -> dict:
         link, start = self.link, self._minute_start
         compute_us = np.array(self.ticks["dsp/compute_us"][start["tick"] :])
@@ -287,7 +343,7 @@ class CanTrainer(Trainer):
             "dropped_frames": link.dropped_frames(),
             "transitions": link.ecd.assembler.counts["transitions"],
             "lost_transitions": link.ecd.assembler.counts["incomplete"],
-            "dsp": {k: v for k, v in link.dsp.counters.items() if k not in self.counters},
+            "dsp": {k: v for k, v in link.dsp.counters.items() if k not in _RESTARTS},
             "ecd": dict(link.ecd.counters),
         }
         self._minute_start = {
@@ -297,26 +353,16 @@ class CanTrainer(Trainer):
         }
         return figures
 
-    def _write_config(self, out: Path) -> None:
-        path = out / "config.json"
-        if not path.exists():
-            write_config(out, self.config, self.agent.config, self.control)
-        saved = json.loads(path.read_text())
-        saved["link"] = dataclasses.asdict(self.link_config)
-        write_text_atomically(path, json.dumps(saved, indent=2))
-
-    def _write_bus_metadata(self, out: Path) -> None:
-        """bus.json: bus.blf is made by the twin, not recorded on the rig, and how."""
-        metadata = {
+    def _log_metadata(self, made_by: str) -> dict:
+        """What each part's sidecar says: bus.blf is made by the twin, not recorded on the
+        rig, and how."""
+        return {
             "synthetic": True,
-            "made_by": self.made_by,
+            "made_by": made_by,
             "model": self.config.model,
             "seed": self.config.seed,
             "link": dataclasses.asdict(self.link_config),
-            "files": ["bus.blf"],
         }
-        path = metadata_path(out / "bus.blf")
-        write_text_atomically(path, json.dumps(metadata, indent=1))
 
 
 def _transfer_durations(accepted: list[tuple[int, float, float]]) -> list[float]:

@@ -119,6 +119,13 @@ class Cycle:
         self._next_s = (next_s if on_time else now_s) + self.period_s
         return True
 
+    def get_state(self) -> float | None:
+        """When the frame is next due (None: at once), for checkpoints."""
+        return self._next_s
+
+    def set_state(self, next_s: float | None) -> None:
+        self._next_s = next_s
+
 
 class EcdStatus:
     """The ECD's cyclic frames: EcdHeartbeat every 100 ms, EcdMode every 200 ms and at once
@@ -143,6 +150,22 @@ class EcdStatus:
             self._mode_sent = mode
             self._mode_counter = (self._mode_counter + 1) % 16
         return frames
+
+    def get_state(self) -> dict:
+        """The cycles, alive counters and the mode last sent, for checkpoints."""
+        sent = None if self._mode_sent is None else int(self._mode_sent)
+        return {
+            "cycles": [self._heartbeat.get_state(), self._mode.get_state()],
+            "counters": [self._heartbeat_counter, self._mode_counter],
+            "mode_sent": sent,
+        }
+
+    def set_state(self, state: dict) -> None:
+        for cycle, next_s in zip((self._heartbeat, self._mode), state["cycles"], strict=True):
+            cycle.set_state(next_s)
+        self._heartbeat_counter, self._mode_counter = state["counters"]
+        sent = state["mode_sent"]
+        self._mode_sent = None if sent is None else Mode(sent)
 
 
 def unwrap(raw: int, reference: int, modulo: int) -> int:

@@ -93,6 +93,23 @@ class TransitionAssembler:
         step.frames[name] = payload
         return [t for t in (self._build(k - 1), self._build(k)) if t is not None]
 
+    def get_state(self) -> dict:
+        """Counts, the boot and newest step, and the frames of the steps in the window."""
+        steps = [[k, s.frames, s.built, s.spoiled] for k, s in self._steps.items()]
+        return {
+            "counts": dict(self.counts),
+            "boot": self._boot,
+            "newest": self._newest,
+            "steps": steps,
+        }
+
+    def set_state(self, state: dict) -> None:
+        self.counts = dict(state["counts"])
+        self._boot, self._newest = state["boot"], state["newest"]
+        self._steps = {
+            k: _Step(frames, built, spoiled) for k, frames, built, spoiled in state["steps"]
+        }
+
     def _build(self, k: int) -> Transition | None:
         step, following = self._steps.get(k), self._steps.get(k + 1)
         if step is None or following is None or step.built or step.spoiled or following.spoiled:

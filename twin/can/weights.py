@@ -124,6 +124,38 @@ class WeightSender:
             transfer.queue.append(_COMMIT)
         transfer.idle_since_s = None
 
+    def get_state(self) -> dict | None:
+        """The transfer in progress (None: none), for checkpoints."""
+        t = self.transfer
+        if t is None:
+            return None
+        image = np.frombuffer(t.image, dtype=np.uint8).copy()
+        return {
+            "version": t.version,
+            "image": image,
+            "format": int(t.fmt),
+            "n_params": t.n_params,
+            "crc32": t.crc32,
+            "started_s": t.started_s,
+            "queue": list(t.queue),
+            "idle_since_s": t.idle_since_s,
+        }
+
+    def set_state(self, state: dict | None) -> None:
+        if state is None:
+            self.transfer = None
+            return
+        self.transfer = _Transfer(
+            state["version"],
+            state["image"].tobytes(),
+            Format(state["format"]),
+            state["n_params"],
+            state["crc32"],
+            state["started_s"],
+            collections.deque(state["queue"]),
+            state["idle_since_s"],
+        )
+
     def done(self, version: int) -> _Transfer | None:
         """The transfer, finished, if the DSP now runs ``version``; else None."""
         transfer = self.transfer
@@ -227,6 +259,46 @@ class WeightReceiver:
                 )
             self._next_nack_s = now_s + self.nack_period_s
         return requests
+
+    def get_state(self) -> dict:
+        """The active version, the set being received and what is to be asked for again."""
+        p = self._pending
+        pending = None
+        if p is not None:
+            pending = {
+                "version": p.version,
+                "format": int(p.fmt),
+                "image_bytes": p.image_bytes,
+                "buffer": np.frombuffer(p.buffer, dtype=np.uint8).copy(),
+                "received": p.received.copy(),
+                "begun_s": p.begun_s,
+                "crc32": p.crc32,
+            }
+        return {
+            "active_version": self.active_version,
+            "stray_frames": self.stray_frames,
+            "pending": pending,
+            "refused": self._refused,
+            "restarts": list(self._restarts),
+            "next_nack_s": self._next_nack_s,
+        }
+
+    def set_state(self, state: dict) -> None:
+        self.active_version, self.stray_frames = state["active_version"], state["stray_frames"]
+        p = state["pending"]
+        self._pending = None
+        if p is not None:
+            self._pending = _Pending(
+                p["version"],
+                Format(p["format"]),
+                p["image_bytes"],
+                bytearray(p["buffer"].tobytes()),
+                p["received"].copy(),
+                p["begun_s"],
+                p["crc32"],
+            )
+        self._refused, self._restarts = state["refused"], list(state["restarts"])
+        self._next_nack_s = state["next_nack_s"]
 
     def _complete(self, pending: _Pending) -> WeightSet | None:
         if pending.crc32 is None or not pending.received.all():

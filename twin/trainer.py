@@ -1,0 +1,373 @@
+"""The training loop, as on the rig: one continuous run, one DDPG update per control step.
+
+A ``Trainer`` takes the run's steps from a ``StepSource``: the twin and the agent in one loop
+(``DirectSource``), or the rig's protocol over a simulated bus (twin.can.link.CanSource). It
+keeps what a run records (training_log): every step's row, one line of metrics per simulated
+minute, noise-free trials of the actor from hanging rest, and the final actor and agent, and
+writes checkpoints from which ``restore`` continues bit for bit.
+
+A checkpoint, ``checkpoints/step-NNNNNNN/`` (the last two are kept), holds
+``agent.safetensors``, the agent's whole training state (networks, Adam, replay memory, RNGs),
+and ``trainer.safetensors``, the loop's state and the source's (twin.snapshot.save_state);
+the final one is taken after the source's ``finish``.
+"""
+
+from __future__ import annotations
+
+import abc
+import contextlib
+import dataclasses
+import json
+import shutil
+import time
+import typing
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+import twin
+from agents.config import DDPGConfig
+from agents.ddpg import DDPG
+from twin import training_log
+from twin.cli import InputError
+from twin.config import ControlConfig
+from twin.files import write_text_atomically, written_atomically
+from twin.snapshot import get_env_state, load_state, save_state, set_env_state
+from twin.trial import PlantRestarts, run_trial, swing_up_time_s
+
+if typing.TYPE_CHECKING:
+    import rerun.blueprint as rrb
+
+
+def steps_in(minutes: float, dt_s: float) -> int:
+    """Control steps in ``minutes`` of simulated time at the control period ``dt_s``."""
+    return round(minutes * 60 / dt_s)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """What a training run does besides the agent's hyperparameters."""
+
+    model: str = "long_rod"
+    minutes: float = 30.0  # T_t, simulated
+    seed: int = 0
+    eval_every_minutes: float = 5.0  # noise-free trials from hanging rest, and one at the end
+    eval_seconds: float = 20.0
+    checkpoint_every_minutes: float = 5.0
+    bring_down_after_upright_s: float = 20.0  # 0: never (the rig's recipe)
+
+    def steps(self, dt_s: float) -> int:
+        """The run's training steps at the control period ``dt_s`` (ControlConfig.dt_s)."""
+        return steps_in(self.minutes, dt_s)
+
+    def __post_init__(self) -> None:
+        if not self.minutes > 0:
+            raise ValueError(f"minutes must be > 0, got {self.minutes}")
+        for name in ("eval_every_minutes", "checkpoint_every_minutes", "eval_seconds"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not self.bring_down_after_upright_s >= 0:
+            raise ValueError("bring_down_after_upright_s must be >= 0 (0 = never)")
+
+
+@dataclass(frozen=True)
+class Step:
+    """One training step: its history row (training_log.step_row), and the sum of the
+    (critic, actor) losses of the updates it made, with their number."""
+
+    row: list[float]
+    losses: np.ndarray
+    updates: int
+
+
+def training_env(config: TrainConfig, control: ControlConfig):
+    """The twin a run trains on: continuing (no time limit), seeded with the run's seed."""
+    return twin.make_env(config.model, seed=config.seed, config=control, time_limit_s=float("inf"))
+
+
+class StepSource(abc.ABC):
+    """Where a trainer's steps come from: the agent acting in the twin, stored and updated.
+
+    It holds the run's configuration and the agent; besides ``step`` and its state for
+    checkpoints, a source may add series to train.rrd, sections to config.json and figures to
+    each minute's metrics line, and work around a run (``running``, ``finish``).
+    """
+
+    def __init__(self, config: TrainConfig, agent: DDPG, control: ControlConfig):
+        if agent.config.gamma != control.gamma:
+            raise ValueError("the agent's γ and the reward's γ must be the same number")
+        self.config, self.agent, self.control = config, agent, control
+
+    @abc.abstractmethod
+    def step(self, k: int) -> Step:
+        """Training step k: the agent acts with noise, the transition is stored, one update."""
+
+    @abc.abstractmethod
+    def minute_figures(self) -> dict:
+        """What a minute's line of metrics.jsonl gets from the source (called once a minute):
+        at least its ``hard_limit_hits`` and ``bring_downs`` so far."""
+
+    @abc.abstractmethod
+    def get_state(self) -> dict:
+        """The source's state (JSON values and numpy arrays), for a checkpoint."""
+
+    @abc.abstractmethod
+    def set_state(self, state: dict) -> None:
+        """The source as ``get_state`` found it."""
+
+    def config_sections(self) -> dict:
+        """Sections of config.json besides train, agent and control; here none."""
+        return {}
+
+    @contextlib.contextmanager
+    def running(self, out: Path) -> Iterator[None]:
+        """Around the steps a trainer takes in one go (a run, or what a resume continues)."""
+        yield
+
+    def before_checkpoint(self) -> None:  # noqa: B027 (a hook, optional)
+        """Complete what a checkpoint must find complete; here nothing."""
+
+    def finish(self) -> None:  # noqa: B027 (a hook, optional)
+        """After the last step, before the final checkpoint; here nothing."""
+
+    def extra_series(self) -> Iterable[tuple[str, np.ndarray, np.ndarray]]:
+        """Series (entity, sim_time [s], values) the source adds to train.rrd; here none."""
+        return ()
+
+    def extra_views(self) -> tuple[rrb.Container | rrb.View, ...]:
+        """Blueprint tabs of train.rrd that show ``extra_series``."""
+        return ()
+
+
+class DirectSource(StepSource):
+    """The agent and the twin in one loop: the twin restarts from hanging rest at the hard
+    limit and at the bring-down."""
+
+    def __init__(self, config: TrainConfig, agent: DDPG, control: ControlConfig):
+        super().__init__(config, agent, control)
+        self.env = training_env(config, control)
+        self.observation = self.env.reset().observation
+        self.counters: dict[str, int] = {}
+        self.restarts = PlantRestarts(
+            config.bring_down_after_upright_s, control.dt_s, self.counters
+        )
+
+    def step(self, k: int) -> Step:
+        agent = self.agent
+        features = self.observation["features"]
+        action = agent.explore(features, k)
+        time_step = self.env.step(action)
+        observation = time_step.observation
+        agent.memory.add(features, action, time_step.reward, observation["features"])
+        losses, updates = np.zeros(2), 0
+        if len(agent.memory) >= agent.config.batch_size:
+            info = agent.update(k)
+            losses, updates = np.array([info["critic_loss"], info["actor_loss"]]), 1
+        row = training_log.step_row(observation, float(action[0]), time_step.reward)
+        if self.restarts(time_step):
+            observation = self.env.reset().observation
+        self.observation = observation
+        return Step(row, losses, updates)
+
+    def minute_figures(self) -> dict:
+        return dict(self.counters)
+
+    def get_state(self) -> dict:
+        return {
+            "env": get_env_state(self.env),
+            "upright_steps": self.restarts.bring_down.upright_steps,
+            "counters": dict(self.counters),
+        }
+
+    def set_state(self, state: dict) -> None:
+        set_env_state(self.env, state["env"])
+        self.observation = self.env.task.get_observation(self.env.physics)
+        self.restarts.bring_down.upright_steps = state["upright_steps"]
+        self.counters.update(state["counters"])
+
+
+class Trainer:
+    """The loop over a ``StepSource``: steps, per-minute metrics, trials, checkpoints, outputs."""
+
+    def __init__(self, source: StepSource):
+        self.source = source
+        self.config, self.agent, self.control = source.config, source.agent, source.control
+        dt_s = self.control.dt_s
+        self.steps = self.config.steps(dt_s)
+        self.steps_per_minute = steps_in(1.0, dt_s)
+        self.eval_env = twin.make_env(
+            self.config.model, config=self.control, time_limit_s=float("inf")
+        )
+        self.step = 0
+        self.finished = False  # the source's ``finish`` done
+        self.history = np.full((self.steps, len(training_log.STEP_SERIES)), np.nan, np.float32)
+        self.minutes: list[dict] = []
+        self.trials: list[dict] = []
+        self._losses = np.zeros(2)
+        self._updates = 0
+
+    def run(self, out: Path, progress: bool = True) -> None:
+        """Train to the end (from where a restored trainer stands), writing into ``out``."""
+        c, dt_s, steps = self.config, self.control.dt_s, self.steps
+        every_eval = steps_in(c.eval_every_minutes, dt_s)
+        every_checkpoint = steps_in(c.checkpoint_every_minutes, dt_s)
+        out.mkdir(parents=True, exist_ok=True)
+        self._write_config(out)
+        bar = tqdm(total=steps, initial=self.step, unit="step", disable=not progress, smoothing=0.1)
+        with self.source.running(out):
+            minute_started = time.perf_counter()
+            while self.step < steps:
+                self.advance()
+                bar.update()
+                if self.step % self.steps_per_minute == 0 or self.step == steps:
+                    now = time.perf_counter()
+                    self.close_minute(now - minute_started)
+                    minute_started = now
+                    bar.set_postfix_str(training_log.progress_text(self.minutes[-1]), refresh=False)
+                if self.step % every_eval == 0 or self.step == steps:
+                    self.evaluate()
+                if self.step % every_checkpoint == 0 and self.step < steps:
+                    self.save_checkpoint(out)
+                    training_log.write_outputs(out, self)
+            bar.close()
+            if not self.finished:
+                self.source.finish()
+                self.finished = True
+            self.save_checkpoint(out)
+        training_log.write_outputs(out, self)
+        self.agent.save_actor(out / "actor.safetensors")
+        self.agent.save_agent(out / "agent.safetensors")
+
+    def extra_series(self) -> Iterable[tuple[str, np.ndarray, np.ndarray]]:
+        """The source's series for train.rrd (training_log.write_outputs)."""
+        return self.source.extra_series()
+
+    def extra_views(self) -> tuple[rrb.Container | rrb.View, ...]:
+        return self.source.extra_views()
+
+    def advance(self) -> None:
+        """One training step from the source, into the history and the minute's losses."""
+        step = self.source.step(self.step)
+        self.history[self.step] = step.row
+        self._losses += step.losses
+        self._updates += step.updates
+        self.step += 1
+
+    def close_minute(self, wall_s: float) -> None:
+        start = len(self.minutes) * self.steps_per_minute
+        rows = self.history[start : self.step]
+        losses = self._losses / max(self._updates, 1)
+        self.minutes.append(
+            training_log.minute_metrics(
+                minute=self.step / self.steps_per_minute,
+                rows=rows,
+                critic_loss=float(losses[0]),
+                actor_loss=float(losses[1]),
+                critic_lr=self.agent.critic_lr(self.step),
+                actor_lr=self.agent.actor_lr(self.step),
+                sigma=self.agent.sigma(self.step),
+                steps_per_s=len(rows) / max(wall_s, 1e-9),
+                counters=self.source.minute_figures(),
+            )
+        )
+        self._losses[:] = 0
+        self._updates = 0
+
+    def evaluate(self) -> None:
+        """A noise-free trial from hanging rest with the current actor."""
+        trial = run_trial(self.eval_env, self.agent.act, self.config.eval_seconds)
+        swing_up_s, held = swing_up_time_s(trial.t_s, trial.theta_rad)
+        self.trials.append(
+            {
+                "minute": self.step / self.steps_per_minute,
+                "swing_up_time_s": swing_up_s,
+                "held": held,
+                "hard_limit_hit": trial.hard_limit_hit,
+                "series": trial,
+            }
+        )
+        if self.minutes:
+            self.minutes[-1]["eval"] = {k: v for k, v in self.trials[-1].items() if k != "series"}
+
+    def save_checkpoint(self, out: Path) -> None:
+        """checkpoints/step-NNNNNNN/: the agent's and the loop's state, written whole or not."""
+        self.source.before_checkpoint()
+        state = {
+            "trainer": {
+                "step": self.step,
+                "finished": self.finished,
+                "minutes": self.minutes,
+                "trials": [{k: v for k, v in t.items() if k != "series"} for t in self.trials],
+                "trial_series": [training_log.trial_array(t) for t in self.trials],
+                "losses": self._losses.tolist(),
+                "updates": self._updates,
+                "history": self.history,
+            },
+            "source": self.source.get_state(),
+        }
+        checkpoints = out / "checkpoints"
+        checkpoints.mkdir(parents=True, exist_ok=True)
+        with written_atomically(checkpoints / f"step-{self.step:07d}") as partial:
+            partial.mkdir()
+            self.agent.save_training_state(partial / "agent.safetensors")
+            save_state(partial / "trainer.safetensors", state)
+        for old in sorted(checkpoints.glob("step-*"))[:-2]:  # keep the last two
+            shutil.rmtree(old)
+
+    def restore(self, checkpoint: Path) -> None:
+        """The loop and the source as ``save_checkpoint`` left them in ``checkpoint`` (the
+        agent is the source's: load it with DDPG.load_training_state before building it)."""
+        saved = load_state(checkpoint / "trainer.safetensors")
+        state = saved["trainer"]
+        if state["history"].shape != self.history.shape:
+            raise InputError(
+                f"{checkpoint} holds {state['history'].shape[0]} steps of history, the run's "
+                f"configuration makes {self.steps}: not a checkpoint of this run"
+            )
+        self.history[:] = state["history"]
+        self.step, self.finished = state["step"], state["finished"]
+        self.minutes = state["minutes"]
+        self.trials = [
+            {**entry, "series": training_log.trial_from_array(series, entry)}
+            for entry, series in zip(state["trials"], state["trial_series"], strict=True)
+        ]
+        self._losses = np.array(state["losses"])
+        self._updates = state["updates"]
+        self.source.set_state(saved["source"])
+
+    def _write_config(self, out: Path) -> None:
+        sections = {
+            "train": dataclasses.asdict(self.config),
+            "agent": json.loads(self.agent.config.to_json()),
+            "control": dataclasses.asdict(self.control),
+            **self.source.config_sections(),
+        }
+        write_text_atomically(out / "config.json", json.dumps(sections, indent=2))
+
+
+def last_checkpoint(out: Path) -> Path:
+    """The newest complete checkpoint of the run in ``out``; InputError if there is none."""
+    checkpoints = sorted((out / "checkpoints").glob("step-*"))
+    if not checkpoints:
+        raise InputError(f"no checkpoint to resume from in {out / 'checkpoints'}")
+    return checkpoints[-1]
+
+
+def read_config(out: Path) -> dict:
+    """The sections of the run's config.json, the train, agent and control ones as their
+    configurations; InputError if ``out`` is not a run's folder."""
+    path = out / "config.json"
+    if not path.is_file():
+        raise InputError(f"{out} is not a training run's folder: it has no config.json")
+    try:
+        saved = json.loads(path.read_text())
+        return saved | {
+            "train": TrainConfig(**saved["train"]),
+            "agent": DDPGConfig.from_json(json.dumps(saved["agent"])),
+            "control": ControlConfig(**saved["control"]),
+        }
+    except (ValueError, TypeError, KeyError) as error:
+        raise InputError(f"{path} is not a training run's configuration: {error!r}") from None
