@@ -5,6 +5,7 @@ import dataclasses
 import json
 import shutil
 
+import can
 import numpy as np
 import pytest
 from rerun.chunk import RrdReader
@@ -12,8 +13,10 @@ from safetensors.numpy import load_file
 
 from agents.config import DDPGConfig
 from twin import overrides, train, training_log
+from twin.can import protocol
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
+from twin.snapshot import load_state, save_state
 
 SHORT = ["--minutes", "0.1", "--eval-every", "0.05", "--checkpoint-every", "0.05"]
 SHORT += ["--eval-seconds", "2", "--no-progress"]
@@ -64,26 +67,101 @@ def test_the_recording_holds_the_logged_series(run_dir):
     assert not [entity for entity in rows if entity.startswith("/can")]  # the CAN trainer's
 
 
-def test_resume_continues_bit_identically(run_dir, tmp_path):
+def resumed_copy(run_dir, tmp_path, last_checkpoint):
+    """A copy of the finished run in ``run_dir`` as if stopped at its second-last checkpoint."""
     resumed = tmp_path / "resumed"
     shutil.copytree(run_dir, resumed)
-    shutil.rmtree(resumed / "checkpoints" / "step-0000300")
+    shutil.rmtree(resumed / "checkpoints" / last_checkpoint)
     for name in ("actor.safetensors", "agent.safetensors", "train.rrd", "metrics.jsonl"):
         (resumed / name).unlink()
-    train.main(["--resume", str(resumed), "--no-progress"])
-    expected, found = (
-        load_file(run_dir / "agent.safetensors"),
-        load_file(resumed / "agent.safetensors"),
-    )
+    return resumed
+
+
+def assert_same_agent(found_dir, expected_dir):
+    expected = load_file(expected_dir / "agent.safetensors")
+    found = load_file(found_dir / "agent.safetensors")
     assert expected.keys() == found.keys()
     for name in expected:
         np.testing.assert_array_equal(found[name], expected[name], err_msg=name)
 
-    def deterministic(path):
-        lines = [json.loads(t) for t in (path / "metrics.jsonl").read_text().splitlines()]
-        return [{k: v for k, v in line.items() if k != "steps_per_s"} for line in lines]
 
+#: Figures of a metrics line that are wall-clock times, and so differ from run to run.
+WALL_CLOCK = {"steps_per_s", "dsp_compute_mean_us", "dsp_compute_max_us", "overruns"}
+
+
+def deterministic(run):
+    def strip(value):
+        if isinstance(value, dict):
+            return {k: strip(v) for k, v in value.items() if k not in WALL_CLOCK}
+        return value
+
+    return [strip(json.loads(t)) for t in (run / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_resume_continues_bit_identically(run_dir, tmp_path):
+    resumed = resumed_copy(run_dir, tmp_path, "step-0000300")
+    train.main(["--resume", str(resumed), "--no-progress"])
+    assert_same_agent(resumed, run_dir)
     assert deterministic(resumed) == deterministic(run_dir)
+
+
+CAN = ["--model", "short_rod", "--seed", "5", "--minutes", "0.04", "--checkpoint-every", "0.02"]
+CAN += ["--eval-every", "0.04", "--eval-seconds", "1", "--no-progress", "--link", "can"]
+CAN += ["--agent", "critic_hidden=[32,32]", "--agent", "batch_size=16"]  # the full actor
+CAN += [f"--faults={fault}=0.02" for fault in ("drop", "delay", "reorder", "duplicate")]
+
+
+def bus_frames(path):
+    """(timestamp, id, data) of every frame of a BLF log, without the DspHeartbeat's
+    StepTimeMax and Overruns (bytes 4, 5 and 7): wall-clock times of the emulator."""
+    heartbeat = protocol.DATABASE.get_message_by_name("DspHeartbeat").frame_id
+    frames = []
+    for frame in can.LogReader(path):
+        data = bytes(frame.data)
+        if frame.arbitration_id == heartbeat:
+            data = data[:4] + data[6:7]
+        frames.append((frame.timestamp, frame.arbitration_id, data))
+    return frames
+
+
+def test_resume_of_a_can_run_continues_bit_identically(tmp_path):
+    run_dir = tmp_path / "run"
+    train.main([*CAN, "--out", str(run_dir)])
+    assert sorted(p.name for p in run_dir.glob("bus*")) == [
+        "bus-2.blf",
+        "bus-2.json",
+        "bus.blf",
+        "bus.json",
+    ]
+    # The checkpoint resumed from has a weight transfer under way and frames on the bus.
+    saved = load_state(run_dir / "checkpoints" / "step-0000060" / "trainer.safetensors")
+    link = saved["source"]["link"]
+    assert link["ecd"]["sender"] is not None and saved["source"]["log_parts"] == 1
+    assert link["bus"]["arrivals"] or link["bus"]["ready"]
+    resumed = resumed_copy(run_dir, tmp_path, "step-0000120")
+    (resumed / "bus-2.blf").write_bytes(b"left by the interrupted run")
+    train.main(["--resume", str(resumed), "--no-progress"])
+    assert_same_agent(resumed, run_dir)
+    assert deterministic(resumed) == deterministic(run_dir)
+    for part in ("bus.blf", "bus-2.blf"):
+        expected = bus_frames(run_dir / part)
+        assert len(expected) > 1000 and bus_frames(resumed / part) == expected, part
+    assert (resumed / "bus-2.json").read_text() == (run_dir / "bus-2.json").read_text()
+
+
+def test_a_state_of_arrays_and_json_values_reads_back_as_written(tmp_path):
+    state = {
+        "a": np.arange(3, dtype=np.float32),
+        "nested": [{"b": np.array([True, False])}, None, -np.inf, 2**70],
+        "empty": np.zeros((0, 2)),
+    }
+    save_state(tmp_path / "s.safetensors", state)
+    found = load_state(tmp_path / "s.safetensors")
+    assert found.keys() == state.keys() and found["nested"][1:] == state["nested"][1:]
+    for got, want in ((found["a"], state["a"]), (found["nested"][0]["b"], [True, False])):
+        np.testing.assert_array_equal(got, want)
+        assert got.dtype == np.asarray(want).dtype
+    assert found["empty"].shape == (0, 2)
 
 
 def test_bad_arguments_are_clear_errors(tmp_path, capsys):
