@@ -17,6 +17,18 @@ import pytest
 #: (module, arguments, a fragment the error line must contain); ``{tmp}`` is a fresh folder.
 TRAINING_CASES = [
     ("twin.train", ["--model", "middle_rod", "--out", "{tmp}/run"], "middle_rod"),
+    ("twin.train", ["--model", "{tmp}/missing.xml"], "missing.xml"),
+    (  # an MJCF file of another model: dm_control's cart-pole has no joint cart_slide
+        "twin.train",
+        [
+            "--model",
+            str(Path(importlib.import_module("dm_control.suite").__file__).parent / "cartpole.xml"),
+        ],
+        "cart_slide",
+    ),
+    ("twin.train", ["--resume", "{tmp}/missing"], "has no config.json"),
+    ("twin.train", ["--resume", "{tmp}"], "is not a training run's folder"),
+    ("twin.train", ["--resume", "{tmp}", "--realtime"], "is not a training run's folder"),
 ]
 RECORDING_CASES = [
     ("eval.recording", ["{tmp}/missing.blf"], "missing.blf"),

@@ -105,6 +105,22 @@ def test_resume_continues_bit_identically(run_dir, tmp_path):
     assert deterministic(resumed) == deterministic(run_dir)
 
 
+def test_a_run_that_cannot_resume_is_one_clear_error(run_dir, tmp_path, capsys):
+    def error(run, *options):
+        with pytest.raises(SystemExit) as exit_:
+            train.main(["--resume", str(run), "--no-progress", *options])
+        assert exit_.value.code == 2
+        return capsys.readouterr().err.splitlines()[-1]
+
+    assert error(run_dir).endswith(f"the run in {run_dir} has finished its 300 steps")
+    assert "--realtime needs --link can; the run in" in error(run_dir, "--realtime")
+    broken = resumed_copy(run_dir, tmp_path, "step-0000300")
+    (broken / "checkpoints" / "step-0000150" / "trainer.safetensors").write_text("{}")
+    assert "trainer.safetensors: not a checkpoint's state" in error(broken)
+    shutil.rmtree(broken / "checkpoints")
+    assert error(broken).endswith(f"no checkpoint to resume from in {broken / 'checkpoints'}")
+
+
 CAN = ["--model", "short_rod", "--seed", "5", "--minutes", "0.04", "--checkpoint-every", "0.02"]
 CAN += ["--eval-every", "0.04", "--eval-seconds", "1", "--no-progress", "--link", "can"]
 CAN += ["--agent", "critic_hidden=[32,32]", "--agent", "batch_size=16"]  # the full actor
