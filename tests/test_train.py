@@ -105,6 +105,20 @@ def test_resume_continues_bit_identically(run_dir, tmp_path):
     assert deterministic(resumed) == deterministic(run_dir)
 
 
+def test_a_finished_run_resumed_writes_its_outputs_again(run_dir, tmp_path):
+    again = tmp_path / "again"
+    shutil.copytree(run_dir, again)
+    for name in ("actor.safetensors", "agent.safetensors", "metrics.jsonl"):
+        (again / name).unlink()
+    train.main(["--resume", str(again), "--no-progress"])
+    assert_same_agent(again, run_dir)
+    assert (again / "metrics.jsonl").read_text() == (run_dir / "metrics.jsonl").read_text()
+    assert sorted(p.name for p in (again / "checkpoints").iterdir()) == [
+        "step-0000150",
+        "step-0000300",
+    ]
+
+
 def test_a_run_that_cannot_resume_is_one_clear_error(run_dir, tmp_path, capsys):
     def error(run, *options):
         with pytest.raises(SystemExit) as exit_:
@@ -112,7 +126,6 @@ def test_a_run_that_cannot_resume_is_one_clear_error(run_dir, tmp_path, capsys):
         assert exit_.value.code == 2
         return capsys.readouterr().err.splitlines()[-1]
 
-    assert error(run_dir).endswith(f"the run in {run_dir} has finished its 300 steps")
     assert "--realtime needs --link can; the run in" in error(run_dir, "--realtime")
     broken = resumed_copy(run_dir, tmp_path, "step-0000300")
     (broken / "checkpoints" / "step-0000150" / "trainer.safetensors").write_text("{}")

@@ -164,8 +164,9 @@ def _source(
 
 
 def _resumed(run_dir: Path, *, realtime: bool, made_by: str) -> Trainer:
-    """The trainer of the run in ``run_dir`` as its last checkpoint left it; InputError if
-    there is no such run, no checkpoint, one that does not fit, or nothing left to do."""
+    """The trainer of the run in ``run_dir`` as its last checkpoint left it (of a finished
+    run: to write its outputs again); InputError if there is no such run, no checkpoint, or
+    one that does not fit."""
     saved = read_config(run_dir)
     link = None
     if "link" in saved:
@@ -184,8 +185,6 @@ def _resumed(run_dir: Path, *, realtime: bool, made_by: str) -> Trainer:
     )
     trainer = Trainer(source)
     trainer.restore(checkpoint)
-    if trainer.finished:
-        raise InputError(f"the run in {run_dir} has finished its {trainer.steps} steps")
     return trainer
 
 

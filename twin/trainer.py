@@ -233,10 +233,10 @@ class Trainer:
                     self.save_checkpoint(out)
                     training_log.write_outputs(out, self)
             bar.close()
-            if not self.finished:
+            if not self.finished:  # else resumed after its end: only the outputs again
                 self.source.finish()
                 self.finished = True
-            self.save_checkpoint(out)
+                self.save_checkpoint(out)
         training_log.write_outputs(out, self)
         self.agent.save_actor(out / "actor.safetensors")
         self.agent.save_agent(out / "agent.safetensors")
