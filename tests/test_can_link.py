@@ -149,6 +149,18 @@ def test_training_sets_go_as_float16_and_the_final_one_as_float32(harness):
     np.testing.assert_array_equal(h.sent[ecd.final_version], ecd.agent.actor.params.numpy())
 
 
+def test_the_final_set_is_the_last_one_sent_even_if_it_outlasts_the_weight_period(harness):
+    # A float32 set of the small actor takes three control periods: longer than 40 ms (as the
+    # full actor's 1.78 s are longer than the default period of 1 s).
+    h = harness(config=LinkConfig(dsp=FAST.dsp, ecd=ECDConfig(weight_period_s=0.04)))
+    h.run(1.0)
+    ecd = h.link.ecd
+    ecd.finish()
+    h.run(0.5)
+    assert ecd.deployed and h.link.dsp.active_version == ecd.final_version == max(h.sent)
+    assert ecd.sender.transfer is None
+
+
 @pytest.mark.parametrize(
     "faults",
     [

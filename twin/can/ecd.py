@@ -206,8 +206,9 @@ class ECD:
             fmt = Format.FLOAT16 if self.config.float16 and self.learning else Format.FLOAT32
             self.sender.start(self.version, self.agent.actor.params.numpy(), fmt, now_s)
             self._next_transfer_s = now_s + self.config.weight_period_s
-            if not self.learning:
+            if not self.learning:  # the final set: sent once (again only to a DSP without one)
                 self.final_version = self.version
+                self._next_transfer_s = np.inf
         frames = self.sender.frames(int(self._credit), now_s)
         self._credit -= len(frames)
         for frame in frames:
