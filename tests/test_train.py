@@ -128,6 +128,10 @@ def test_a_run_that_cannot_resume_is_one_clear_error(run_dir, tmp_path, capsys):
 
     assert "--realtime needs --link can; the run in" in error(run_dir, "--realtime")
     broken = resumed_copy(run_dir, tmp_path, "step-0000300")
+    config = json.loads((broken / "config.json").read_text())
+    (broken / "config.json").write_text(json.dumps(config | {"link": {}}))  # now a CAN run's
+    assert "step-0000150 is not a checkpoint of this run (KeyError: 'link')" in error(broken)
+    (broken / "config.json").write_text(json.dumps(config))
     (broken / "checkpoints" / "step-0000150" / "trainer.safetensors").write_text("{}")
     assert "trainer.safetensors: not a checkpoint's state" in error(broken)
     shutil.rmtree(broken / "checkpoints")

@@ -319,24 +319,30 @@ class Trainer:
 
     def restore(self, checkpoint: Path) -> None:
         """The loop and the source as ``save_checkpoint`` left them in ``checkpoint`` (the
-        agent is the source's: load it with DDPG.load_training_state before building it)."""
+        agent is the source's: load it with DDPG.load_training_state before building it);
+        InputError if it is not a checkpoint of a run configured as this one."""
         saved = load_state(checkpoint / "trainer.safetensors")
-        state = saved["trainer"]
-        if state["history"].shape != self.history.shape:
+        try:
+            state = saved["trainer"]
+            if state["history"].shape != self.history.shape:
+                raise ValueError(
+                    f"it holds {state['history'].shape[0]} steps of history, the run's "
+                    f"configuration makes {self.steps}"
+                )
+            self.history[:] = state["history"]
+            self.step, self.finished = state["step"], state["finished"]
+            self.minutes = state["minutes"]
+            self.trials = [
+                {**entry, "series": training_log.trial_from_array(series, entry)}
+                for entry, series in zip(state["trials"], state["trial_series"], strict=True)
+            ]
+            self._losses = np.array(state["losses"])
+            self._updates = state["updates"]
+            self.source.set_state(saved["source"])
+        except (KeyError, TypeError, ValueError) as error:
             raise InputError(
-                f"{checkpoint} holds {state['history'].shape[0]} steps of history, the run's "
-                f"configuration makes {self.steps}: not a checkpoint of this run"
-            )
-        self.history[:] = state["history"]
-        self.step, self.finished = state["step"], state["finished"]
-        self.minutes = state["minutes"]
-        self.trials = [
-            {**entry, "series": training_log.trial_from_array(series, entry)}
-            for entry, series in zip(state["trials"], state["trial_series"], strict=True)
-        ]
-        self._losses = np.array(state["losses"])
-        self._updates = state["updates"]
-        self.source.set_state(saved["source"])
+                f"{checkpoint} is not a checkpoint of this run ({type(error).__name__}: {error})"
+            ) from None
 
     def _write_config(self, out: Path) -> None:
         sections = {
