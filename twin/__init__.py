@@ -1,52 +1,31 @@
-"""CO3620 Twin: a MuJoCo digital twin of the Lucas-Nülle CO3620 inverted-pendulum rig."""
+"""CO3620 Twin: a MuJoCo digital twin of the Lucas-Nülle CO3620 inverted-pendulum rig.
+
+``twin.make_env``, ``twin.make_physics``, ``twin.ControlConfig``, ``twin.SwingUp`` and
+``twin.RigPhysics`` are loaded when first used: importing a part of the twin that needs no
+simulator (the CAN protocol, the excitation that runs beside a real DSP) loads neither MuJoCo
+nor dm_control's suite (which brings scipy).
+"""
 
 from __future__ import annotations
 
+import importlib
 import os
 
 os.environ.setdefault("MUJOCO_GL", "disable")  # viewer-free: no display is needed or looked for
 
-from pathlib import Path  # noqa: E402
+#: Where each name of the package's interface is defined.
+_INTERFACE = {
+    "ControlConfig": "twin.config",
+    "SwingUp": "twin.task",
+    "RigPhysics": "twin.physics",
+    "make_env": "twin.environment",
+    "make_physics": "twin.environment",
+}
 
-from dm_control.mujoco import wrapper  # noqa: E402
-from dm_control.rl import control  # noqa: E402
-
-from twin import models  # noqa: E402
-from twin.config import ControlConfig  # noqa: E402
-from twin.physics import RigPhysics  # noqa: E402
-from twin.task import SwingUp  # noqa: E402
-
-__all__ = ["ControlConfig", "SwingUp", "RigPhysics", "make_env", "make_physics"]
-
-
-def make_physics(model: str | Path = "long_rod", **model_params: float) -> RigPhysics:
-    """The rig's physics for a named model or MJCF path, with parameters changed if given."""
-    return RigPhysics.from_model(wrapper.MjModel(models.variant(model, **model_params)))
+__all__ = list(_INTERFACE)
 
 
-def make_env(
-    model: str | Path = "long_rod",
-    *,
-    seed: int | None = None,
-    config: ControlConfig = ControlConfig(),
-    time_limit_s: float = 20.0,
-    x_ref_m: float = 0.0,
-    randomize_initial_state: bool = False,
-    model_params: dict[str, float] | None = None,
-) -> control.Environment:
-    """The swing-up environment at the control step T_s = 1/f_s (20 ms).
-
-    ``time_limit_s=float("inf")`` gives the continuing mode of training on the rig: the episode
-    ends only at the hard shutdown |x| > x_max.
-    """
-    physics = make_physics(model, **(model_params or {}))
-    task = SwingUp(
-        config, x_ref_m=x_ref_m, randomize_initial_state=randomize_initial_state, random=seed
-    )
-    return control.Environment(
-        physics,
-        task,
-        time_limit=time_limit_s,
-        control_timestep=config.dt_s,
-        legacy_step=False,
-    )
+def __getattr__(name: str):
+    if name in _INTERFACE:
+        return getattr(importlib.import_module(_INTERFACE[name]), name)
+    raise AttributeError(f"module 'twin' has no attribute {name!r}")
