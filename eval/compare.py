@@ -35,10 +35,12 @@ import rerun.blueprint as rrb
 
 from agents.config import DDPGConfig
 from agents.policy import NumpyActor
-from twin.can.bus_log import Recording, RecordingError, read_recording, read_weight_sets
+from twin.can.bus_log import RecordingError, read_recording, read_weight_sets
 from twin.can.protocol import Mode
+from twin.cli import InputError, user_errors_reported
 from twin.figures import save_figure
 from twin.files import timestamped_output, write_text_atomically
+from twin.recorded_run import Recording
 from twin.recording import log_rig_geometry, recording, send_rig_motion, send_series
 from twin.replay import (
     Plant,
@@ -80,10 +82,11 @@ def compare(
     theta_offset_rad: float | None = None,
     window_s: float = 5.0,
     agent: DDPGConfig = DDPGConfig(),
+    strict: bool = False,
 ) -> tuple[Recording, Recording, Plant, ReplayError]:
     """(recording, replay, plant, error) of one log replayed in ``model``; closed loop, the
-    actors have ``agent``'s architecture (the DSP's)."""
-    recorded = read_recording(path)
+    actors have ``agent``'s architecture (the DSP's). ``strict`` refuses a log cut short."""
+    recorded = read_recording(path, strict=strict)
     overrides = {"servo_delay_s": latency_s, "theta_offset_rad": theta_offset_rad}
     params = {name: value for name, value in overrides.items() if value is not None}
     plant = load_plant(model, **params)
@@ -287,23 +290,38 @@ def main(argv: list[str] | None = None) -> dict:
         "(default: DDPGConfig's, the DSP's)",
     )
     parser.add_argument("--out", type=Path, help="output directory (default logs/compare-...)")
-    args = parser.parse_args(argv)
-    agent = DDPGConfig()
-    if args.agent_config is not None:
-        agent = DDPGConfig.from_json(json.dumps(json.loads(args.agent_config.read_text())["agent"]))
-    recorded, replayed, plant, error = compare(
-        args.recording,
-        args.model,
-        mode=args.mode,
-        latency_s=args.latency_s,
-        theta_offset_rad=args.theta_offset_rad,
-        window_s=args.window_s,
-        agent=agent,
+    parser.add_argument(
+        "--strict", action="store_true", help="refuse a log cut short instead of salvaging it"
     )
-    out = args.out or timestamped_output("compare", args.recording.stem, Path(args.model).stem)
-    metrics = write_comparison(out, recorded, replayed, plant, error, args.mode)
+    args = parser.parse_args(argv)
+    with user_errors_reported(parser):
+        agent = DDPGConfig()
+        if args.agent_config is not None:
+            agent = _agent_config(args.agent_config)
+        recorded, replayed, plant, error = compare(
+            args.recording,
+            args.model,
+            mode=args.mode,
+            latency_s=args.latency_s,
+            theta_offset_rad=args.theta_offset_rad,
+            window_s=args.window_s,
+            agent=agent,
+            strict=args.strict,
+        )
+        out = args.out or timestamped_output("compare", args.recording.stem, Path(args.model).stem)
+        metrics = write_comparison(out, recorded, replayed, plant, error, args.mode)
     print(f"{out}: {error.summary()}")
     return metrics
+
+
+def _agent_config(path: Path) -> DDPGConfig:
+    """The agent's configuration in a training run's config.json."""
+    try:
+        return DDPGConfig.from_json(json.dumps(json.loads(path.read_text())["agent"]))
+    except (ValueError, KeyError, TypeError) as error:
+        raise InputError(
+            f"{path}: not a training run's config.json with an agent section ({error})"
+        ) from None
 
 
 if __name__ == "__main__":

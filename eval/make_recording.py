@@ -14,7 +14,7 @@ emulator (``twin.can.dsp``) runs it at 50 Hz and sends the protocol's frames on 
 a temporary name and renamed when complete. ``--drop`` loses that share of the DSP's frames
 (``twin.can.faults``). ``--nominal`` makes the unmodified twin the rig, without noise.
 
-Experiments: ``identification`` plays ``twin.identify.Excitation`` (pulses and a chirp of the
+Experiments: ``identification`` plays ``twin.Excitation`` (pulses and a chirp of the
 speed command with the pole hanging, then a free decay; repeated for longer runs) through
 the protocol's excite mode, as ``python -m twin.can.excite`` does on the rig: the ECD's
 ``twin.can.excite.Exciter`` streams it in EcdCommand frames. ``policy`` sends an actor
@@ -46,7 +46,6 @@ from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.dense import join_named
 from eval.policies import POLICIES_DIR
-from twin import identify
 from twin.can import protocol
 from twin.can.bus import SimulatedBus
 from twin.can.bus_log import metadata_path
@@ -56,7 +55,9 @@ from twin.can.faults import Faults, FaultyBus
 from twin.can.protocol import Format
 from twin.can.weights import WeightSender
 from twin.config import ControlConfig
+from twin.excitation import Excitation
 from twin.files import RECORDINGS_DIR, write_text_atomically, written_atomically
+from twin.identify.parameters import model_params, nominal_values
 from twin.sensors import Encoders
 from twin.training_log import command_line
 
@@ -71,12 +72,12 @@ FACTORS = {
     "rod_length_m": 1.05,
 }
 ADDED = {"theta_offset_rad": 0.015, "servo_delay_s": 0.008}
-EXCITATION = identify.Excitation()
+EXCITATION = Excitation()
 
 
 def true_parameters(model: str | Path, nominal: bool = False) -> dict[str, float]:
     """The synthetic rig's values of the identified parameters (the model's if ``nominal``)."""
-    values = identify.nominal_values(model)
+    values = nominal_values(model)
     if nominal:
         return values
     return {
@@ -90,7 +91,7 @@ class SyntheticRig:
     """The twin that plays the rig: its parameters and its encoders' imperfections."""
 
     model: str = "long_rod"
-    parameters: dict[str, float] = field(default_factory=dict)  # identify.PARAMETERS names
+    parameters: dict[str, float] = field(default_factory=dict)  # twin.identify.PARAMETERS names
     x_noise_m: float = 5e-5  # σ of the cart encoder's noise, before quantisation
     theta_noise_rad: float = 5e-4  # σ of the angle encoder's noise, before quantisation
     seed: int = 0
@@ -158,7 +159,7 @@ def make_recording(
     *,
     seconds: float,
     experiment: str = "identification",
-    excitation: identify.Excitation = EXCITATION,
+    excitation: Excitation = EXCITATION,
     policy: str | Path = "long_rod",
     drop: float = 0.0,
     control: ControlConfig = ControlConfig(),
@@ -178,7 +179,7 @@ def make_recording(
         rig.model,
         config=control,
         time_limit_s=math.inf,
-        model_params=identify.model_params(rig.model, rig.parameters),
+        model_params=model_params(rig.model, rig.parameters),
     )
     env.task.encoders = NoisyEncoders(control, rig)
     bus = SimulatedBus(epoch_s=time.time() if epoch_s is None else epoch_s)

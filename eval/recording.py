@@ -19,10 +19,12 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from twin.can.bus_log import Recording, RecordingError, read_recording
+from twin.can.bus_log import read_recording
 from twin.can.protocol import Mode
+from twin.cli import user_errors_reported
 from twin.figures import save_figure
 from twin.files import write_text_atomically
+from twin.recorded_run import Recording
 
 CSV_COLUMNS = Recording.FLOAT_SERIES + Recording.INT_SERIES + Recording.BOOL_SERIES
 
@@ -104,20 +106,19 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("recording", type=Path, help="a CAN log (BLF, ASC, .log, TRC, CSV)")
     parser.add_argument("--csv", type=Path, help="write the timeseries here")
     parser.add_argument("--png", type=Path, help="plot x, θ and the command here")
+    parser.add_argument(
+        "--strict", action="store_true", help="refuse a log cut short instead of salvaging it"
+    )
     args = parser.parse_args(argv)
-    if not args.recording.is_file():
-        parser.error(f"{args.recording}: no such file")
-    try:
-        recording = read_recording(args.recording)
-    except RecordingError as error:
-        parser.error(str(error))
-    found = summary(recording)
-    for name, value in found.items():
-        print(f"{name:22s} {_shown(value)}")
-    if args.csv:
-        write_csv(recording, args.csv)
-    if args.png:
-        plot_recording(recording, args.png)
+    with user_errors_reported(parser):
+        recording = read_recording(args.recording, strict=args.strict)
+        found = summary(recording)
+        for name, value in found.items():
+            print(f"{name:22s} {_shown(value)}")
+        if args.csv:
+            write_csv(recording, args.csv)
+        if args.png:
+            plot_recording(recording, args.png)
     return found
 
 

@@ -14,7 +14,7 @@ from twin.can import excite, protocol
 from twin.can.bus_log import read_recording
 from twin.can.dsp import DSP, DSPConfig
 from twin.can.protocol import Mode
-from twin.identify import Excitation
+from twin.excitation import Excitation
 from twin.safeguard import Safeguard
 
 DT_S = 0.02
@@ -153,11 +153,12 @@ def test_the_cli_plays_the_excitation_against_a_dsp_on_a_real_time_bus(tmp_path)
     assert np.nanmax(np.abs(applied)) == pytest.approx(0.25, abs=1e-4)
 
 
-def test_the_cli_says_when_no_dsp_answers(tmp_path, monkeypatch):
+def test_the_cli_says_when_no_dsp_answers(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(excite, "SILENCE_TIMEOUT_S", 0.2)
     out = tmp_path / "x.blf"
-    with pytest.raises(TimeoutError, match="no DspMeasured"):
+    with pytest.raises(SystemExit) as stop:
         excite.main(["--interface", "virtual", "--channel", "nobody", "--out", str(out)])
+    assert stop.value.code == 2 and "error: no DspMeasured" in capsys.readouterr().err
     assert not out.exists() and not list(tmp_path.iterdir())  # nothing half-written
 
 

@@ -10,8 +10,9 @@ from eval import compare
 from eval.make_recording import SyntheticRig, make_recording, true_parameters
 from twin import identify
 from twin.can.bus_log import RecordingError
+from twin.excitation import Excitation
 
-EXCITATION = identify.Excitation(pulse_pause_s=1.5, chirp_s=4.0, decay_s=3.0)
+EXCITATION = Excitation(pulse_pause_s=1.5, chirp_s=4.0, decay_s=3.0)
 
 
 @pytest.fixture(scope="module")
@@ -51,9 +52,12 @@ def test_compare_with_the_true_model_is_near_zero(recording, tmp_path):
     assert np.isfinite(metrics["error"]["theta_rms_window_rad"]).all()
 
 
-def test_closed_loop_needs_an_actor_in_the_log(recording, tmp_path):
+def test_closed_loop_needs_an_actor_in_the_log(recording, tmp_path, capsys):
     with pytest.raises(RecordingError, match="no actor runs in this recording"):
+        compare.compare(recording, "long_rod", mode="closed")
+    with pytest.raises(SystemExit) as stop:
         compare.main([str(recording), "--mode", "closed", "--out", str(tmp_path)])
+    assert stop.value.code == 2 and "no actor runs" in capsys.readouterr().err
 
 
 def test_closed_loop_replay_of_a_can_training_run(tmp_path):

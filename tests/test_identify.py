@@ -17,9 +17,10 @@ import twin
 from eval.make_recording import SyntheticRig, make_recording, true_parameters
 from twin import identify, models
 from twin.can.bus_log import read_recording
+from twin.excitation import Excitation
 from twin.replay import load_plant, replay_error, replay_open_loop
 
-SHORT = identify.Excitation(pulse_pause_s=1.5, chirp_s=6.0, decay_s=4.0)
+SHORT = Excitation(pulse_pause_s=1.5, chirp_s=6.0, decay_s=4.0)
 FULL_TOLERANCES = {
     "hinge_damping_nms": ("relative", 0.05),
     "hinge_friction_nm": ("relative", 0.05),
@@ -36,11 +37,11 @@ SHORT_TOLERANCES = {
 }
 
 
-def seconds(excitation: identify.Excitation) -> float:
+def seconds(excitation: Excitation) -> float:
     return len(excitation.commands(0.02)) * 0.02
 
 
-def synthetic(tmp_path, parameters: dict, excitation: identify.Excitation, seed: int = 0):
+def synthetic(tmp_path, parameters: dict, excitation: Excitation, seed: int = 0):
     path = tmp_path / f"synthetic-seed{seed}.blf"
     rig = SyntheticRig(parameters=parameters, seed=seed)
     make_recording(rig, [path], seconds=seconds(excitation), excitation=excitation, epoch_s=0.0)
@@ -110,7 +111,7 @@ def test_the_models_own_values_give_the_model():
 
 
 def test_the_excitation_keeps_the_cart_on_the_rail():
-    commands = identify.Excitation().commands(0.02)
+    commands = Excitation().commands(0.02)
     assert np.abs(commands).max() <= 0.5
     assert np.abs(np.cumsum(commands) * 0.02).max() < 0.1  # the cart's travel [m]
     assert (commands[-int(20.0 / 0.02) :] == 0).all()  # the free decay
@@ -153,7 +154,7 @@ def test_all_parameters_are_recovered_from_two_recordings_and_two_starts(tmp_pat
     """The full identification experiment, recorded twice (other noise), all seven parameters;
     the fitted model's replay error is at the noise, far below the model's."""
     truth = true_parameters("long_rod")
-    excitation = identify.Excitation()
+    excitation = Excitation()
     recordings = [
         read_recording(synthetic(tmp_path, truth, excitation, seed=seed)) for seed in (0, 1)
     ]

@@ -12,12 +12,12 @@ from eval.bench import read_peak_bytes, write_traffic
 from eval.make_recording import SyntheticRig, make_recording, true_parameters
 from twin.can import protocol
 from twin.can.bus_log import (
-    Recording,
     RecordingError,
     _crc_ok,
     metadata_path,
     read_recording,
 )
+from twin.recorded_run import Recording
 
 FORMATS = ("blf", "asc", "log", "trc", "csv")
 SECONDS = 6.0
@@ -123,15 +123,6 @@ def test_synthetic_recordings_say_so(logs, tmp_path, frames):
     assert recording.info.synthetic and recording.info.metadata["true_parameters"] == {"x": 1}
     plain = read_recording(write(frames, tmp_path / "rig-run.blf"))
     assert not plain.info.synthetic and plain.info.metadata == {}
-
-
-@pytest.mark.parametrize("suffix", ("blf", "asc", "log", "trc"))
-def test_truncated_logs_get_a_clear_error(logs, tmp_path, suffix):
-    data = logs[0][suffix].read_bytes()
-    cut = tmp_path / f"cut.{suffix}"
-    cut.write_bytes(data[: len(data) // 2 + 7])
-    with pytest.raises(RecordingError, match=rf"cut\.{suffix}.*(truncated|corrupt)"):
-        read_recording(cut)
 
 
 @pytest.mark.parametrize("suffix", ("blf", "asc", "log", "trc"))

@@ -8,8 +8,10 @@ import pytest
 from eval.compare import recorded_actors
 from eval.make_recording import SyntheticRig, make_recording, true_parameters
 from twin import identify
-from twin.can.bus_log import Recording, RecordingInfo, read_recording
+from twin.can.bus_log import read_recording
 from twin.can.protocol import Mode
+from twin.excitation import Excitation
+from twin.recorded_run import Recording, RecordingInfo
 from twin.replay import (
     energy_decay_rate_1_s,
     load_plant,
@@ -19,7 +21,7 @@ from twin.replay import (
     wrapped_difference,
 )
 
-EXCITATION = identify.Excitation(pulse_pause_s=1.5, chirp_s=6.0, decay_s=4.0)
+EXCITATION = Excitation(pulse_pause_s=1.5, chirp_s=6.0, decay_s=4.0)
 SECONDS = len(EXCITATION.commands(0.02)) * 0.02
 
 

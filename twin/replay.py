@@ -29,10 +29,10 @@ from scipy import signal
 
 import twin
 from twin import models
-from twin.can.bus_log import Recording, RecordingInfo
 from twin.can.protocol import Mode
 from twin.config import ControlConfig
 from twin.physics import RigPhysics
+from twin.recorded_run import Recording, RecordingInfo
 from twin.trial import Policy
 
 #: The longest phase lag looked for: half the long rod's swing period.

@@ -1,6 +1,7 @@
-"""Recorded rig runs: the tidy per-step timeseries of one run, and reading it from a CAN log.
+"""Reading a recorded rig run (``twin.recorded_run.Recording``) from a CAN log.
 
-A log is any file python-can's ``LogReader`` reads (BLF, ASC, candump ``.log``, TRC, CSV). Its
+A log is any file python-can's ``LogReader`` reads (BLF, ASC, candump ``.log``, TRC, CSV;
+opened by ``twin.can.log_files``, which also tells a log cut short from a corrupt one). Its
 frames are decoded with the project's DBC (``twin/can/co3620.dbc``): per control step k the
 DSP sends DspMeasured (x_k, θ_k), DspEstimated (v̂_k, ω̂_k), DspSetpoints (the command applied
 in step k−1, x_ref), DspAction (a_k, mode, safeguard) and DspReward, all under the step
@@ -21,13 +22,12 @@ from __future__ import annotations
 
 import array
 import collections
-import contextlib
 import dataclasses
 import json
 import logging
 import math
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,10 +35,13 @@ import can
 import numpy as np
 
 from twin.can import protocol
+from twin.can.log_files import Frames, RecordingError, open_log
 from twin.can.protocol import STEP_FRAMES, STEP_MODULO
 from twin.can.weights import WeightReceiver, WeightSetError
 from twin.config import ControlConfig
+from twin.recorded_run import Recording, RecordingInfo, Truncation
 
+_LOG = logging.getLogger(__name__)
 #: Frames the timeseries is built from.
 _TIMESERIES_FRAMES = (*STEP_FRAMES, "DspHeartbeat")
 _MESSAGES = {name: protocol.DATABASE.get_message_by_name(name) for name in _TIMESERIES_FRAMES}
@@ -49,112 +52,9 @@ _OTHER_IDS = {m.frame_id for m in protocol.DATABASE.messages} - {
 _WEIGHT_FRAMES = ("WeightsBegin", "WeightsChunk", "WeightsCommit")
 _BEGIN, _CHUNK, _COMMIT = (protocol.DATABASE.get_message_by_name(name) for name in _WEIGHT_FRAMES)
 _HEADER_SIGNALS = {"Crc", "Step", "Boot"}
+_LENGTHS = {message.frame_id: message.length for message in protocol.DATABASE.messages}
 #: A step whose frames follow the previous step's by more than this many T_s is a time gap.
 _TIME_GAP_STEPS = 1.5
-_TEXT_SUFFIXES = {".asc", ".log", ".trc", ".csv"}
-
-
-class RecordingError(ValueError):
-    """A log that cannot be read as a recording: names the file and says what was found."""
-
-
-@dataclass(frozen=True)
-class RecordingInfo:
-    """Where a recording comes from and what reading it skipped."""
-
-    source: str  # the file, or what made the series (a replay, a simulation)
-    synthetic: bool  # made by a simulated rig, not recorded on the real one
-    frames: int = 0  # frames in the file
-    decoded_frames: int = 0  # frames of the timeseries decoded
-    other_frames: int = 0  # frames of the protocol the timeseries does not use
-    unknown_ids: dict[str, int] = field(default_factory=dict)  # skipped, by identifier
-    rejected_frames: dict[str, int] = field(default_factory=dict)  # bad length or CRC, by name
-    counter_jumps: int = 0  # places where step numbers are missing
-    time_gaps: int = 0  # places where consecutive steps are more than 1.5 T_s apart
-    start_time_s: float = 0.0  # timestamp of row 0 in the log's own time base
-    reader_warnings: int = 0  # lines or objects python-can's reader skipped with a warning
-    metadata: dict = field(default_factory=dict)  # the JSON beside the file, if any
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-
-@dataclass(frozen=True)
-class Recording:
-    """One run at the control rate; row k is control step k (arrays of equal length).
-
-    Rows exist for every step number between a boot session's first and last; a step of
-    which the log holds no DspMeasured is ``missing`` (x, θ NaN). ``gap`` marks a row whose
-    predecessor is missing or more than 1.5 T_s earlier (a counter jump or a time gap);
-    ``start`` marks where the plant (re)starts: a log's first row, after a terminal state
-    (hard limit, bring-down) and after a DSP reboot. Unknown values are NaN (floats) or −1.
-    """
-
-    t_s: np.ndarray  # time since row 0 (from the frames' timestamps)
-    step: np.ndarray  # the DSP's step counter k, unwrapped
-    boot: np.ndarray  # the DSP's boot counter
-    x_m: np.ndarray  # measured cart position x_k
-    theta_rad: np.ndarray  # measured pole angle θ_k, wrapped to [-π, π], 0 upright
-    v_hat_m_s: np.ndarray  # PLL estimate v̂_k
-    omega_hat_rad_s: np.ndarray  # PLL estimate ω̂_k
-    a: np.ndarray  # the agent's normalised command a_k (noise included in train mode)
-    v_star_agent_m_s: np.ndarray  # a_k·v_max
-    v_star_applied_m_s: np.ndarray  # applied for step k: after safeguards, clipped to ±v_max
-    x_ref_m: np.ndarray
-    safeguard: np.ndarray  # twin.safeguard.Safeguard that set the applied command of step k
-    mode: np.ndarray  # twin.can.protocol.Mode the action was computed in
-    reward: np.ndarray  # r_{k+1}
-    region: np.ndarray  # twin.reward.Region of r_{k+1}
-    actor_version: np.ndarray  # weight-set version in use (heartbeats and transfers)
-    missing: np.ndarray  # bool: no measurement of step k in the log
-    gap: np.ndarray  # bool: the row does not follow its predecessor continuously
-    start: np.ndarray  # bool: the plant starts (again) at this row
-    info: RecordingInfo
-
-    FLOAT_SERIES = ("t_s", "x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s", "a")
-    FLOAT_SERIES += ("v_star_agent_m_s", "v_star_applied_m_s", "x_ref_m", "reward")
-    INT_SERIES = ("step", "boot", "safeguard", "mode", "region", "actor_version")
-    BOOL_SERIES = ("missing", "gap", "start")
-
-    @classmethod
-    def build(cls, info: RecordingInfo, t_s: np.ndarray, **series: np.ndarray) -> Recording:
-        """A recording from the series given; the others unknown (NaN, −1), ``start`` at row 0."""
-        n = len(t_s)
-        step = np.arange(n)
-        columns = {name: np.full(n, np.nan) for name in cls.FLOAT_SERIES}
-        columns |= {name: np.full(n, -1, dtype=np.int64) for name in cls.INT_SERIES}
-        columns |= {name: np.zeros(n, dtype=bool) for name in cls.BOOL_SERIES}
-        columns |= {"t_s": np.asarray(t_s, dtype=np.float64), "step": step}
-        columns["start"][:1] = True
-        for name, values in series.items():
-            if name not in columns:
-                raise TypeError(f"Recording has no series {name!r}")
-            columns[name] = np.asarray(values, dtype=columns[name].dtype)
-            if columns[name].shape != (n,):
-                raise ValueError(f"series {name} has shape {columns[name].shape}, want ({n},)")
-        return cls(info=info, **columns)
-
-    def __len__(self) -> int:
-        return len(self.t_s)
-
-    @property
-    def duration_s(self) -> float:
-        return float(self.t_s[-1] - self.t_s[0]) if len(self) else 0.0
-
-    def rows(self, index: slice) -> Recording:
-        """The rows ``index`` as a recording of their own (the first row starts the plant)."""
-        series = {name: getattr(self, name)[index] for name in self._series()}
-        series["start"] = series["start"].copy()
-        series["start"][:1] = True
-        return Recording(info=self.info, **series)
-
-    def head(self, seconds: float) -> Recording:
-        """The rows of the first ``seconds``."""
-        return self.rows(slice(0, int(np.searchsorted(self.t_s, self.t_s[0] + seconds)) + 1))
-
-    @classmethod
-    def _series(cls) -> tuple[str, ...]:
-        return cls.FLOAT_SERIES + cls.INT_SERIES + cls.BOOL_SERIES
 
 
 def metadata_path(path: str | os.PathLike) -> Path:
@@ -162,10 +62,21 @@ def metadata_path(path: str | os.PathLike) -> Path:
     return Path(path).with_suffix(".json")
 
 
-def read_recording(path: str | os.PathLike, control: ControlConfig = ControlConfig()) -> Recording:
-    """The recording in a CAN log, or RecordingError naming the file and what it holds."""
+def read_recording(
+    path: str | os.PathLike, control: ControlConfig = ControlConfig(), *, strict: bool = False
+) -> Recording:
+    """The recording in a CAN log, or RecordingError naming the file and what it holds.
+
+    A log cut short (``twin.can.log_files``) is read up to the cut and marked
+    (``info.truncated``), with a warning saying how much was lost; ``strict`` refuses it.
+    """
     path = Path(path)
     frames = _collect(path)
+    cut = (
+        f"truncated {path.suffix} log: {frames.truncation.describe()}" if frames.truncation else ""
+    )
+    if cut and strict:
+        raise RecordingError(f"{path}: {cut} (refused: strict)")
     decoded, rejected = {}, {}
     for name, sink in frames.sinks.items():
         decoded[name], bad = _decode(_MESSAGES[name], sink)
@@ -174,7 +85,10 @@ def read_recording(path: str | os.PathLike, control: ControlConfig = ControlConf
     frames.sinks.clear()  # the raw payloads are decoded: free them before the rows are built
     if not len(decoded["DspMeasured"][0]):
         bad = f" (rejected, bad length or CRC: {rejected})" if rejected else ""
-        raise RecordingError(f"{path}: {frames.describe()}; no DspMeasured frame to build on{bad}")
+        cut = f"; {cut}" if cut else ""
+        raise RecordingError(
+            f"{path}: {frames.describe()}; no DspMeasured frame to build on{bad}{cut}"
+        )
     metadata = _read_metadata(path)
     info = RecordingInfo(
         source=str(path),
@@ -186,8 +100,19 @@ def read_recording(path: str | os.PathLike, control: ControlConfig = ControlConf
         rejected_frames=rejected,
         reader_warnings=frames.warnings,
         metadata=metadata,
+        truncated=frames.truncation,
     )
-    return _assemble(decoded, frames.transfers, info, control)
+    recording = _assemble(decoded, frames.transfers, info, control)
+    if cut:
+        _LOG.warning(
+            "%s: %s; read %d frames, %d steps (%.2f s) up to the cut",
+            path,
+            cut,
+            frames.total,
+            len(recording),
+            recording.duration_s,
+        )
+    return recording
 
 
 def read_weight_sets(
@@ -199,8 +124,8 @@ def read_weight_sets(
     wanted = None if versions is None else set(versions)
     ids = {message.frame_id for message in (_BEGIN, _CHUNK, _COMMIT)}
     receiver, taking, sets = None, False, {}
-    with _reader(path) as reader:
-        for frame in reader:
+    with open_log(path) as (log, _):
+        for frame in Frames(log, _LENGTHS):
             if frame.is_extended_id or frame.arbitration_id not in ids:
                 continue
             if frame.arbitration_id != _BEGIN.frame_id and not taking:
@@ -256,6 +181,7 @@ class _Frames:
     other: int = 0
     unknown: collections.Counter = field(default_factory=collections.Counter)
     warnings: int = 0
+    truncation: Truncation | None = None
 
     def describe(self) -> str:
         if not self.total:
@@ -277,32 +203,27 @@ def _collect(path: Path) -> _Frames:
     frames = _Frames(sinks)
     unknown, transfers = frames.unknown, frames.transfers
     other = total = 0
-    with _reader(path) as reader, _counting_warnings() as warnings:
-        try:
-            for message in reader:
-                total += 1
-                sink = by_id.get(message.arbitration_id)
-                plain = not (
-                    message.is_extended_id or message.is_error_frame or message.is_remote_frame
-                )
-                if sink is None or not plain:
-                    if plain and message.arbitration_id in _OTHER_IDS:
-                        other += 1
-                        _note_transfer(transfers, message)
-                    else:
-                        unknown[_unknown_key(message)] += 1
-                    continue
-                data = message.data
-                sink[0].append(message.timestamp)
-                sink[2].append(len(data))
-                sink[1].extend(data if len(data) == 8 else bytes(data[:8]).ljust(8, b"\0"))
-        except Exception as error:  # each python-can reader fails in its own way
-            raise RecordingError(
-                f"{path}: corrupt or truncated {path.suffix} log after {total} frames "
-                f"({type(error).__name__}: {error})"
-            ) from error
+    with open_log(path) as (log, warnings):
+        stream = Frames(log, _LENGTHS)
+        for message in stream:
+            total += 1
+            sink = by_id.get(message.arbitration_id)
+            plain = not (
+                message.is_extended_id or message.is_error_frame or message.is_remote_frame
+            )
+            if sink is None or not plain:
+                if plain and message.arbitration_id in _OTHER_IDS:
+                    other += 1
+                    _note_transfer(transfers, message)
+                else:
+                    unknown[_unknown_key(message)] += 1
+                continue
+            data = message.data
+            sink[0].append(message.timestamp)
+            sink[2].append(len(data))
+            sink[1].extend(data if len(data) == 8 else bytes(data[:8]).ljust(8, b"\0"))
     frames.total, frames.other, frames.warnings = total, other, warnings.count
-    _check_complete(path, reader, total)
+    frames.truncation = stream.truncation
     return frames
 
 
@@ -324,66 +245,6 @@ def _note_transfer(transfers: list[_Transfer], message: can.Message) -> None:
         transfers[-1].last_chunk_s = message.timestamp
     elif frame_id == _COMMIT.frame_id and transfers:
         transfers[-1].commits_s.append(message.timestamp)
-
-
-@contextlib.contextmanager
-def _reader(path: Path) -> Iterator[can.io.generic.MessageReader]:
-    if not path.is_file():
-        raise RecordingError(f"{path}: no such file")
-    if not path.stat().st_size:
-        raise RecordingError(f"{path}: empty file (0 bytes)")
-    try:
-        reader = can.LogReader(path)
-    except Exception as error:  # unknown suffix, or a header that is not one
-        raise RecordingError(
-            f"{path}: not a readable CAN log ({type(error).__name__}: {error})"
-        ) from error
-    try:
-        yield reader
-    finally:
-        reader.stop()
-
-
-class _WarningCounter(logging.Handler):
-    def __init__(self):
-        super().__init__(logging.WARNING)
-        self.count = 0
-
-    def emit(self, record: logging.LogRecord) -> None:
-        self.count += 1
-
-
-@contextlib.contextmanager
-def _counting_warnings() -> Iterator[_WarningCounter]:
-    """Count python-can's warnings about lines or objects its readers skip."""
-    counter = _WarningCounter()
-    logger = logging.getLogger("can")
-    logger.addHandler(counter)
-    try:
-        yield counter
-    finally:
-        logger.removeHandler(counter)
-
-
-def _check_complete(path: Path, reader, total: int) -> None:
-    """Truncation that python-can's readers pass over silently: a BLF shorter than its header
-    says, a text log whose last line is cut, an ASC without its closing line."""
-    size = path.stat().st_size
-    if isinstance(reader, can.BLFReader) and reader.file_size > size:
-        raise RecordingError(
-            f"{path}: truncated BLF: {size} bytes of the {reader.file_size} its header "
-            f"announces ({total} frames read)"
-        )
-    if path.suffix.lower() in _TEXT_SUFFIXES and size:
-        with path.open("rb") as f:
-            f.seek(-min(size, 64), os.SEEK_END)
-            tail = f.read()
-        if not tail.endswith(b"\n"):
-            raise RecordingError(f"{path}: truncated: its last line is cut ({total} frames read)")
-        if path.suffix.lower() == ".asc" and b"End TriggerBlock" not in tail:
-            raise RecordingError(
-                f"{path}: truncated ASC: no closing 'End TriggerBlock' ({total} frames read)"
-            )
 
 
 def _decode(message, sink) -> tuple[tuple[np.ndarray, dict[str, np.ndarray]], int]:

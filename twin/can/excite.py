@@ -33,14 +33,15 @@ from twin import overrides
 from twin.can import protocol
 from twin.can.bus_log import metadata_path
 from twin.can.protocol import FrameError, Mode
+from twin.cli import InputError, user_errors_reported
 from twin.config import ControlConfig
+from twin.excitation import Excitation
 from twin.files import (
     RECORDINGS_DIR,
     timestamped_output,
     write_text_atomically,
     written_atomically,
 )
-from twin.identify import Excitation
 from twin.training_log import command_line
 
 _MEASURED_ID = protocol.DATABASE.get_message_by_name("DspMeasured").frame_id
@@ -132,15 +133,27 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--out", type=Path, help="BLF file (default logs/recordings/excite-…)")
     overrides.add_option(parser, "--excitation", Excitation, {}, "chirp_s=20")
     args = parser.parse_args(argv)
-    excitation = Excitation(**dict(args.excitation))
+    with user_errors_reported(parser):
+        out = _excite(args, argv)
+    return out
+
+
+def _excite(args: argparse.Namespace, argv: list[str] | None) -> Path:
+    """Play the excitation on the bus the arguments name; the BLF and its JSON written."""
+    try:
+        excitation = Excitation(**dict(args.excitation))
+    except ValueError as error:
+        raise InputError(f"--excitation: {error}") from None
     commands_m_s = excitation.commands(ControlConfig().dt_s)
     out = args.out or timestamped_output("excite", suffix=".blf", under=RECORDINGS_DIR)
     out.parent.mkdir(parents=True, exist_ok=True)
-    print(f"excitation of {len(commands_m_s) * ControlConfig().dt_s:g} s on {args.channel}")
     try:
         bus = can.Bus(interface=args.interface, channel=args.channel, receive_own_messages=True)
     except (can.CanError, OSError, ValueError) as error:
-        parser.error(f"cannot open the {args.interface} bus {args.channel!r}: {error}")
+        raise InputError(
+            f"cannot open the {args.interface} bus {args.channel!r}: {error}"
+        ) from None
+    print(f"excitation of {len(commands_m_s) * ControlConfig().dt_s:g} s on {args.channel}")
     with bus, written_atomically(out) as partial:
         logger = can.Logger(partial)
         try:
