@@ -1,6 +1,6 @@
 """Compare a recorded rig run with the twin: replay it, measure the error, show both.
 
-    python -m eval.compare RECORDING --model long_rod [--mode open|closed] [--out DIR]
+    python -m eval.compare RECORDING --model long_rod [--mode open|closed] [--out DIR] [--strict]
 
 Reads the CAN log (``twin.can.bus_log``), replays it in the model (``twin.replay``: open loop
 with the recorded command, or closed loop with the recorded actor versions, whose weights

@@ -1,11 +1,13 @@
 """Look at a recorded rig run: what a CAN log holds, as a summary, a CSV and a PNG.
 
-    python -m eval.recording RECORDING [--csv OUT.csv] [--png OUT.png]
+    python -m eval.recording RECORDING [--csv OUT.csv] [--png OUT.png] [--strict]
 
 Reads the log (BLF, ASC, candump ``.log``, TRC, CSV) with ``twin.can.bus_log.read_recording``,
 the project's DBC decoding it into the tidy per-step timeseries, and prints what it found:
 rows and duration, plant starts, missing steps, counter jumps and time gaps, frames skipped
-(unknown identifiers) or rejected (bad length or E2E CRC), modes and actor versions. ``--csv``
+(unknown identifiers) or rejected (bad length or E2E CRC), whether the log was cut short (its
+logger killed mid-write: read up to the cut; ``--strict`` refuses it), modes and actor
+versions. ``--csv``
 writes the timeseries, one row per control step, for a spreadsheet or pandas; ``--png`` plots
 x, θ and the command with the gaps marked.
 """
@@ -50,6 +52,7 @@ def summary(recording: Recording) -> dict:
         "unknown_ids": info.unknown_ids,
         "rejected_frames": info.rejected_frames,
         "reader_warnings": info.reader_warnings,
+        "truncated": info.truncated.describe() if info.truncated else None,
         "steps_by_mode": modes,
         "actor_versions": versions,
     }
@@ -87,7 +90,9 @@ def plot_recording(recording: Recording, path: Path) -> None:
 
 
 def _shown(value) -> str:
-    """A value as printed; a long list of versions as its count and range."""
+    """A value as printed; a long list of versions as its count and range, None as "no"."""
+    if value is None:
+        return "no"
     if isinstance(value, list) and len(value) > 8:
         return f"{len(value)} ({value[0]} … {value[-1]})"
     return str(value)

@@ -5,6 +5,8 @@ MuJoCo (agents are independent of the simulator).
 """
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -39,3 +41,17 @@ def test_the_check_sees_imports(tmp_path):
     module = tmp_path / "m.py"
     module.write_text("import os\nfrom eval.replay import x\ndef f():\n    import mujoco.viewer\n")
     assert imported_packages(module) == {"os", "eval", "mujoco"}
+
+
+#: What runs beside a real DSP, and what it must not load, directly or through what it imports.
+LIGHT = {"twin.can.excite": ("scipy", "matplotlib", "twin.identify")}
+
+
+@pytest.mark.parametrize("module", sorted(LIGHT))
+def test_what_runs_beside_a_real_dsp_stays_light(module):
+    heavy = set(LIGHT[module])
+    code = f"import sys, {module}; print(*sorted(set(sys.modules) & {heavy!r}))"
+    loaded = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
+    )
+    assert loaded.stdout.split() == []

@@ -20,6 +20,71 @@ TRAINING_CASES = [
 ]
 RECORDING_CASES = [
     ("eval.recording", ["{tmp}/missing.blf"], "missing.blf"),
+    ("eval.recording", ["{tmp}"], "a folder, not a CAN log"),
+    (
+        "eval.recording",
+        [str(Path(__file__).parent / "data/cut-short.log"), "--strict"],
+        "truncated",
+    ),
+    ("eval.recording", [str(Path(__file__).parent / "data/corrupt.log")], "corrupt LOG log"),
+    (
+        "eval.recording",
+        [str(Path(__file__).parent / "data/python-can/test_CanMessage.blf")],
+        "none of the CO3620",
+    ),
+    (
+        "eval.recording",
+        [str(Path(__file__).parent / "data/python-can/README.md")],
+        "not a readable",
+    ),
+    ("eval.compare", ["{tmp}/missing.log"], "missing.log"),
+    ("eval.compare", [str(Path(__file__).parent / "data/cut-short.log"), "--strict"], "truncated"),
+    (
+        "eval.compare",
+        [str(Path(__file__).parent / "data/python-can/logfile.asc")],
+        "none of the CO3620",
+    ),
+    (
+        "eval.compare",
+        [str(Path(__file__).parent / "data/cut-short.log"), "--model", "{tmp}/nothing.xml"],
+        "nothing.xml",
+    ),
+    (
+        "eval.compare",
+        [
+            str(Path(__file__).parent / "data/cut-short.log"),
+            "--agent-config",
+            str(Path(__file__).parent / "data/python-can/README.md"),
+        ],
+        "not a training run's config.json",
+    ),
+    ("twin.identify", ["{tmp}/missing.blf", "--out", "{tmp}/m.xml"], "missing.blf"),
+    (
+        "twin.identify",
+        [str(Path(__file__).parent / "data/cut-short.log"), "--out", "{tmp}/m.xml", "--strict"],
+        "truncated LOG log",
+    ),
+    (
+        "twin.identify",
+        [
+            str(Path(__file__).parent / "data/python-can/test_CanMessage_V2_1.trc"),
+            "--out",
+            "{tmp}/m",
+        ],
+        "a log of another bus?",
+    ),
+    ("twin.identify", ["x.blf", "--out", "{tmp}/m.xml", "--model", "{tmp}/no.xml"], "no.xml"),
+    ("twin.identify", ["x.blf", "--out", "{tmp}/m.xml", "--starts", "0"], "starts must be >= 1"),
+    (
+        "twin.can.excite",
+        ["--interface", "no-such-interface", "--out", "{tmp}/x.blf"],
+        "cannot open",
+    ),
+    (
+        "twin.can.excite",
+        ["--interface", "virtual", "--excitation", "chirp_s=-1", "--out", "{tmp}/x.blf"],
+        "chirp_s must be >= 0",
+    ),
 ]
 EVALUATION_CASES = [
     ("eval.rollout", ["--policy", "long_rod", "--seconds", "x"], "--seconds"),

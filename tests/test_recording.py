@@ -152,7 +152,9 @@ def test_empty_missing_and_foreign_files_get_a_clear_error(tmp_path):
         for i in range(50)
     ]
     foreign = write(other, tmp_path / "other-bus.blf")
-    with pytest.raises(RecordingError, match=r"other-bus\.blf: 50 frames, 0 of .*0x7FF ×50"):
+    with pytest.raises(
+        RecordingError, match=r"other-bus\.blf: 50 frames, none of the CO3620 protocol; .*0x7FF ×50"
+    ):
         read_recording(foreign)
 
 

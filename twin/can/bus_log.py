@@ -35,7 +35,7 @@ import can
 import numpy as np
 
 from twin.can import protocol
-from twin.can.log_files import Frames, RecordingError, open_log
+from twin.can.log_files import Frames, RecordingError, format_name, open_log
 from twin.can.protocol import STEP_FRAMES, STEP_MODULO
 from twin.can.weights import WeightReceiver, WeightSetError
 from twin.config import ControlConfig
@@ -72,9 +72,9 @@ def read_recording(
     """
     path = Path(path)
     frames = _collect(path)
-    cut = (
-        f"truncated {path.suffix} log: {frames.truncation.describe()}" if frames.truncation else ""
-    )
+    cut = ""
+    if frames.truncation is not None:
+        cut = f"truncated {format_name(path)} log: {frames.truncation.describe()}"
     if cut and strict:
         raise RecordingError(f"{path}: {cut} (refused: strict)")
     decoded, rejected = {}, {}
@@ -188,8 +188,11 @@ class _Frames:
             return "no CAN frames at all (an empty log)"
         found = ", ".join(f"{key} ×{n}" for key, n in self.unknown.most_common(8))
         ours = sum(len(times) for times, _, _ in self.sinks.values()) + self.other
-        return f"{self.total} frames, {ours} of the CO3620 protocol" + (
-            f"; other identifiers: {found}" if found else ""
+        protocol_share = f"{ours} of the CO3620 protocol" if ours else "none of the CO3620 protocol"
+        return (
+            f"{self.total} frames, {protocol_share}"
+            + (f"; other identifiers: {found}" if found else "")
+            + ("" if ours else " (a log of another bus?)")
         )
 
 

@@ -34,6 +34,11 @@ class RecordingError(InputError):
     """A log that cannot be read as a recording: names the file and says what was found."""
 
 
+def format_name(path: Path) -> str:
+    """The log's format as its messages name it: BLF, ASC, LOG (candump), TRC, CSV."""
+    return path.suffix.lstrip(".").upper()
+
+
 class LogFile:
     """A log without an end python-can or the format could miss: read as python-can reads it."""
 
@@ -217,7 +222,7 @@ class Frames:
                 if not self.log.at_cut():
                     path = self.log.path
                     raise RecordingError(
-                        f"{path}: corrupt {path.suffix} log after {count} frames "
+                        f"{path}: corrupt {format_name(path)} log after {count} frames "
                         f"({type(error).__name__}: {error})"
                     ) from error
                 failed = True
@@ -252,6 +257,8 @@ class WarningCounter(logging.Handler):
 def open_log(path: Path) -> Iterator[tuple[LogFile, WarningCounter]]:
     """The log at ``path`` opened for python-can's reader of its suffix, and the count of that
     reader's warnings; RecordingError for a file that is missing, empty or not a log."""
+    if path.is_dir():
+        raise RecordingError(f"{path}: a folder, not a CAN log")
     if not path.is_file():
         raise RecordingError(f"{path}: no such file")
     if not path.stat().st_size:

@@ -1,6 +1,6 @@
 """System identification: fit the twin's uncertain parameters to recorded rig runs.
 
-    python -m twin.identify RECORDING... --model long_rod --out NAME
+    python -m twin.identify RECORDING... --model long_rod --out NAME [--strict]
 
 Least squares (``twin.identify.fitting``) on the open-loop replay error (``twin.replay``) of
 one or more recordings. The parameters (``twin.identify.PARAMETERS``, each with bounds) are the

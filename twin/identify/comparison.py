@@ -3,6 +3,7 @@ fitted values), and the true values where a synthetic recording names them."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -25,10 +26,12 @@ def report(
     after_plant = plant_for(model, result.values)
     entries = []
     for recording in recordings:
+        truncated = recording.info.truncated
         entries.append(
             {
                 "source": recording.info.source,
                 "synthetic": recording.info.synthetic,
+                "truncated": truncated and dataclasses.asdict(truncated),
                 "before": replay_error(
                     recording, replay_open_loop(recording, before_plant, control)
                 ).to_dict(),
