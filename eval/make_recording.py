@@ -14,7 +14,7 @@ emulator (``twin.can.dsp``) runs it at 50 Hz and sends the protocol's frames on 
 a temporary name and renamed when complete. ``--drop`` loses that share of the DSP's frames
 (``twin.can.faults``). ``--nominal`` makes the unmodified twin the rig, without noise.
 
-Experiments: ``identification`` plays ``twin.Excitation`` (pulses and a chirp of the
+Experiments: ``identification`` plays ``twin.excitation.Excitation`` (pulses and a chirp of the
 speed command with the pole hanging, then a free decay; repeated for longer runs) through
 the protocol's excite mode, as ``python -m twin.can.excite`` does on the rig: the ECD's
 ``twin.can.excite.Exciter`` streams it in EcdCommand frames. ``policy`` sends an actor

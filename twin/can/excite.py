@@ -12,7 +12,7 @@ DspMeasured delays the rest of the script by a step; the DSP records what it app
 is what a replay uses.
 
 ``Exciter`` runs on any python-can bus: the emulated DSP's (``eval.make_recording``) or the
-rig's. The CLI plays ``twin.identify.Excitation`` (speed pulses and a chirp with the pole
+rig's. The CLI plays ``twin.excitation.Excitation`` (speed pulses and a chirp with the pole
 hanging, then a free decay) on a real bus in real time, logs every frame (its own too) to
 the BLF file, and writes the JSON beside it; ``twin.identify`` then fits the twin to it.
 """

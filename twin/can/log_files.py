@@ -40,7 +40,8 @@ def format_name(path: Path) -> str:
 
 
 class LogFile:
-    """A log without an end python-can or the format could miss: read as python-can reads it."""
+    """A log in a format whose cut is not looked for here (MF4, SQLite, gzipped): read as
+    python-can reads it; the base of the formats whose cut is."""
 
     def __init__(self, path: Path):
         self.path = path
@@ -82,12 +83,9 @@ class BlfFile(LogFile):
         except BaseException:
             self._file.close()
             raise
-        self.header_size = blf.FILE_HEADER_STRUCT.unpack_from(self._header())[1]
+        with path.open("rb") as f:
+            self.header_size = blf.FILE_HEADER_STRUCT.unpack(f.read(blf.FILE_HEADER_STRUCT.size))[1]
         self.complete_end, self.ends_inside = self._walk()
-
-    def _header(self) -> bytes:
-        with self.path.open("rb") as f:
-            return f.read(blf.FILE_HEADER_STRUCT.size)
 
     def _walk(self) -> tuple[int, bool]:
         """(end of the last complete object, whether the file ends inside the next one); a
@@ -114,9 +112,8 @@ class BlfFile(LogFile):
         return self.ends_inside and self._file.tell() > self.complete_end
 
     def truncation(self, frames_read, last_s, held, failed, whole):
-        header = blf.FILE_HEADER_STRUCT.unpack_from(self._header())
-        announced, objects = header[10], header[12]
-        stop_s = blf.systemtime_to_timestamp(header[22:30])
+        announced, objects = self.reader.file_size, self.reader.object_count
+        stop_s = self.reader.stop_timestamp
         evidence, missing = [], {}
         if announced <= self.header_size < self.size:
             evidence.append("its header was never completed (the logger did not close it)")
