@@ -140,10 +140,9 @@ class _Lines:
     """A text log's lines for python-can's reader; the last line, if it lacks its newline, is
     handed out with one (a reader sees a whole line) and noted, to judge whether it is whole."""
 
-    def __init__(self, file, warnings):
-        self._file, self._warnings = file, warnings
+    def __init__(self, file):
+        self._file = file
         self.last_line: str | None = None  # the last line without its newline, once handed out
-        self.warnings_before_last = 0
 
     def __iter__(self) -> _Lines:
         return self
@@ -152,7 +151,7 @@ class _Lines:
         line = next(self._file)
         if line.endswith("\n"):
             return line
-        self.last_line, self.warnings_before_last = line, self._warnings.count
+        self.last_line = line
         return line + "\n"
 
     def __getattr__(self, name: str):
@@ -162,10 +161,9 @@ class _Lines:
 class TextFile(LogFile):
     """A text log (ASC, candump ``.log``, TRC, CSV), read line by line."""
 
-    def __init__(self, path: Path, reader_type: type, warnings):
+    def __init__(self, path: Path, reader_type: type):
         self.path = path
-        self._warnings = warnings
-        self.lines = _Lines(path.open(encoding="utf-8"), warnings)
+        self.lines = _Lines(path.open(encoding="utf-8"))
         try:
             self.reader = reader_type(self.lines)
         except BaseException:
@@ -181,11 +179,9 @@ class TextFile(LogFile):
     def truncation(self, frames_read, last_s, held, failed, whole):
         last = self.lines.last_line
         evidence, partial = [], 0
-        if last is not None and last.strip():
-            warned = self._warnings.count > self.lines.warnings_before_last
-            if failed or warned or not all(whole(m) for m in held):
-                partial, held = len(last.encode()), []
-                evidence.append(f"its last line is half written ({partial} bytes)")
+        if last is not None and not _whole_line(last, held, failed, whole):
+            partial, held = len(last.encode()), []
+            evidence.append(f"its last line is half written ({partial} bytes)")
         if self.path.suffix.lower() == ".asc" and not self._ends_trigger_block():
             evidence.append("it has no closing 'End TriggerBlock'")
         return (Truncation(tuple(evidence), partial_bytes=partial) if evidence else None), held
@@ -250,6 +246,18 @@ class WarningCounter(logging.Handler):
         self.count += 1
 
 
+def _whole_line(line: str, frames: list[can.Message], failed: bool, whole) -> bool:
+    """Whether a last line without its newline is whole: its reader took it, and it gave whole
+    frames, or it is a line that gives none (blank, a comment, the ASC's closing line). A line
+    a reader passes over with a warning gives no frame: it is not whole."""
+    if failed:
+        return False
+    if frames:
+        return all(whole(frame) for frame in frames)
+    text = line.strip()
+    return not text or text.startswith((";", "//")) or text.lower() == _ASC_END.decode()
+
+
 @contextlib.contextmanager
 def open_log(path: Path) -> Iterator[tuple[LogFile, WarningCounter]]:
     """The log at ``path`` opened for python-can's reader of its suffix, and the count of that
@@ -265,7 +273,7 @@ def open_log(path: Path) -> Iterator[tuple[LogFile, WarningCounter]]:
     logger.addHandler(warnings)
     try:
         try:
-            log = _opened(path, warnings)
+            log = _opened(path)
         except Exception as error:  # unknown suffix, or a header that is not one
             raise RecordingError(
                 f"{path}: not a readable CAN log ({type(error).__name__}: {error})"
@@ -279,10 +287,10 @@ def open_log(path: Path) -> Iterator[tuple[LogFile, WarningCounter]]:
         logger.removeHandler(warnings)
 
 
-def _opened(path: Path, warnings: WarningCounter) -> LogFile:
+def _opened(path: Path) -> LogFile:
     reader_type = MESSAGE_READERS.get(path.suffix.lower())
     if reader_type is can.BLFReader:
         return BlfFile(path)
     if reader_type is not None and issubclass(reader_type, TextIOMessageReader):
-        return TextFile(path, reader_type, warnings)
+        return TextFile(path, reader_type)
     return LogFile(path)
