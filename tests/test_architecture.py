@@ -6,6 +6,8 @@ import the training CLI ``twin.train`` (it builds on the loop, ``twin.trainer``)
 """
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -74,3 +76,17 @@ def test_the_check_sees_imports(tmp_path):
     module.write_text("def f():\n    from twin import train\n")
     assert any(within(m, "twin.train") for m in imported_modules(module))
     assert not within("twin.trainer", "twin.train")
+
+
+#: What runs beside a real DSP, and what it must not load, directly or through what it imports.
+LIGHT = {"twin.can.excite": ("scipy", "matplotlib", "twin.identify")}
+
+
+@pytest.mark.parametrize("module", sorted(LIGHT))
+def test_what_runs_beside_a_real_dsp_stays_light(module):
+    heavy = set(LIGHT[module])
+    code = f"import sys, {module}; print(*sorted(set(sys.modules) & {heavy!r}))"
+    loaded = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
+    )
+    assert loaded.stdout.split() == []
