@@ -1,6 +1,6 @@
 """Compare a recorded rig run with the twin: replay it, measure the error, show both.
 
-    python -m eval.compare RECORDING --model long_rod [--mode open|closed] [--out DIR]
+    python -m eval.compare RECORDING --model long_rod [--mode open|closed] [--out DIR] [--strict]
 
 Reads the CAN log (``twin.can.bus_log``), replays it in the model (``twin.replay``: open loop
 with the recorded command, or closed loop with the recorded actor versions, whose weights
@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -38,10 +37,13 @@ import rerun.blueprint as rrb
 from agents.config import DDPGConfig
 from agents.policy import NumpyActor
 from twin import layout
-from twin.can.bus_log import Recording, RecordingError, read_recording, read_weight_sets
+from twin.can.bus_log import RecordingError, read_recording, read_weight_sets
 from twin.can.protocol import Mode
+from twin.cli import InputError, user_errors_reported
 from twin.figures import save_figure
+from twin.files import timestamped_output, write_text_atomically
 from twin.layout import Quantity
+from twin.recorded_run import Recording
 from twin.recording import (
     log_rig_geometry,
     recording,
@@ -58,7 +60,6 @@ from twin.replay import (
     replay_open_loop,
     wrapped_difference,
 )
-from twin.training_log import LOGS_DIR, write_text_atomically
 from twin.wrap import break_at_wrap
 
 #: Series drawn for both runs (those a replay leaves unknown are skipped for it).
@@ -94,10 +95,11 @@ def compare(
     theta_offset_rad: float | None = None,
     window_s: float = 5.0,
     agent: DDPGConfig = DDPGConfig(),
+    strict: bool = False,
 ) -> tuple[Recording, Recording, Plant, ReplayError]:
     """(recording, replay, plant, error) of one log replayed in ``model``; closed loop, the
-    actors have ``agent``'s architecture (the DSP's)."""
-    recorded = read_recording(path)
+    actors have ``agent``'s architecture (the DSP's). ``strict`` refuses a log cut short."""
+    recorded = read_recording(path, strict=strict)
     overrides = {"servo_delay_s": latency_s, "theta_offset_rad": theta_offset_rad}
     params = {name: value for name, value in overrides.items() if value is not None}
     plant = load_plant(model, **params)
@@ -325,24 +327,38 @@ def main(argv: list[str] | None = None) -> dict:
         "(default: DDPGConfig's, the DSP's)",
     )
     parser.add_argument("--out", type=Path, help="output directory (default logs/compare-...)")
-    args = parser.parse_args(argv)
-    agent = DDPGConfig()
-    if args.agent_config is not None:
-        agent = DDPGConfig.from_json(json.dumps(json.loads(args.agent_config.read_text())["agent"]))
-    recorded, replayed, plant, error = compare(
-        args.recording,
-        args.model,
-        mode=args.mode,
-        latency_s=args.latency_s,
-        theta_offset_rad=args.theta_offset_rad,
-        window_s=args.window_s,
-        agent=agent,
+    parser.add_argument(
+        "--strict", action="store_true", help="refuse a log cut short instead of salvaging it"
     )
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    out = args.out or LOGS_DIR / f"compare-{args.recording.stem}-{Path(args.model).stem}-{stamp}"
-    metrics = write_comparison(out, recorded, replayed, plant, error, args.mode)
+    args = parser.parse_args(argv)
+    with user_errors_reported(parser):
+        agent = DDPGConfig()
+        if args.agent_config is not None:
+            agent = _agent_config(args.agent_config)
+        recorded, replayed, plant, error = compare(
+            args.recording,
+            args.model,
+            mode=args.mode,
+            latency_s=args.latency_s,
+            theta_offset_rad=args.theta_offset_rad,
+            window_s=args.window_s,
+            agent=agent,
+            strict=args.strict,
+        )
+        out = args.out or timestamped_output("compare", args.recording.stem, Path(args.model).stem)
+        metrics = write_comparison(out, recorded, replayed, plant, error, args.mode)
     print(f"{out}: {error.summary()}")
     return metrics
+
+
+def _agent_config(path: Path) -> DDPGConfig:
+    """The agent's configuration in a training run's config.json."""
+    try:
+        return DDPGConfig.from_json(json.dumps(json.loads(path.read_text())["agent"]))
+    except (ValueError, KeyError, TypeError) as error:
+        raise InputError(
+            f"{path}: not a training run's config.json with an agent section ({error})"
+        ) from None
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ emulator (``twin.can.dsp``) runs it at 50 Hz and sends the protocol's frames on 
 a temporary name and renamed when complete. ``--drop`` loses that share of the DSP's frames
 (``twin.can.faults``). ``--nominal`` makes the unmodified twin the rig, without noise.
 
-Experiments: ``identification`` plays ``twin.identify.Excitation`` (pulses and a chirp of the
+Experiments: ``identification`` plays ``twin.excitation.Excitation`` (pulses and a chirp of the
 speed command with the pole hanging, then a free decay; repeated for longer runs) through
 the protocol's excite mode, as ``python -m twin.can.excite`` does on the rig: the ECD's
 ``twin.can.excite.Exciter`` streams it in EcdCommand frames. ``policy`` sends an actor
@@ -30,9 +30,9 @@ DSP and the bus counted), which ``twin.can.bus_log.read_recording`` reads with t
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -45,8 +45,7 @@ import twin
 from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.dense import join_named
-from eval.policies import POLICIES_DIR
-from twin import identify
+from eval.policies import actor_file, check_fits_the_twin
 from twin.can import protocol
 from twin.can.bus import SimulatedBus
 from twin.can.bus_log import metadata_path
@@ -55,11 +54,14 @@ from twin.can.excite import Exciter
 from twin.can.faults import Faults, FaultyBus
 from twin.can.protocol import Format
 from twin.can.weights import WeightSender
+from twin.cli import number, positive, user_errors_reported
 from twin.config import ControlConfig
+from twin.excitation import Excitation
+from twin.files import RECORDINGS_DIR, write_text_atomically, written_atomically
+from twin.identify.parameters import model_params, nominal_values
 from twin.sensors import Encoders
-from twin.training_log import LOGS_DIR, command_line, write_text_atomically
+from twin.training_log import command_line
 
-RECORDINGS_DIR = LOGS_DIR / "recordings"
 FORMATS = ("blf", "asc", "log", "trc", "csv")
 #: How the synthetic rig differs from the model: factors on the model's values, and the θ
 #: encoder offset and command latency it adds.
@@ -71,12 +73,12 @@ FACTORS = {
     "rod_length_m": 1.05,
 }
 ADDED = {"theta_offset_rad": 0.015, "servo_delay_s": 0.008}
-EXCITATION = identify.Excitation()
+EXCITATION = Excitation()
 
 
 def true_parameters(model: str | Path, nominal: bool = False) -> dict[str, float]:
     """The synthetic rig's values of the identified parameters (the model's if ``nominal``)."""
-    values = identify.nominal_values(model)
+    values = nominal_values(model)
     if nominal:
         return values
     return {
@@ -90,7 +92,7 @@ class SyntheticRig:
     """The twin that plays the rig: its parameters and its encoders' imperfections."""
 
     model: str = "long_rod"
-    parameters: dict[str, float] = field(default_factory=dict)  # identify.PARAMETERS names
+    parameters: dict[str, float] = field(default_factory=dict)  # twin.identify.PARAMETERS names
     x_noise_m: float = 5e-5  # σ of the cart encoder's noise, before quantisation
     theta_noise_rad: float = 5e-4  # σ of the angle encoder's noise, before quantisation
     seed: int = 0
@@ -143,11 +145,10 @@ class ActorDeployment:
 def read_actor(policy: str | Path) -> tuple[np.ndarray, DDPGConfig]:
     """An actor's flat parameters (the weight image's order: P0, b0, P1, b1, …) and the
     configuration it was trained with, from a shipped name or a ``.safetensors`` file."""
-    path = Path(policy)
-    if path.suffix != ".safetensors":
-        path = POLICIES_DIR / f"{policy}.safetensors"
+    path = actor_file(policy)
     kinds = (checkpoint.ACTOR, checkpoint.AGENT, checkpoint.TRAINING_STATE)
     actor = checkpoint.read(path, kinds)
+    check_fits_the_twin(path, actor.config.obs_dim)
     params = join_named("actor", actor.config.actor_sizes, actor.tensors)
     return params.astype(np.float32), actor.config
 
@@ -158,7 +159,7 @@ def make_recording(
     *,
     seconds: float,
     experiment: str = "identification",
-    excitation: identify.Excitation = EXCITATION,
+    excitation: Excitation = EXCITATION,
     policy: str | Path = "long_rod",
     drop: float = 0.0,
     control: ControlConfig = ControlConfig(),
@@ -178,7 +179,7 @@ def make_recording(
         rig.model,
         config=control,
         time_limit_s=math.inf,
-        model_params=identify.model_params(rig.model, rig.parameters),
+        model_params=model_params(rig.model, rig.parameters),
     )
     env.task.encoders = NoisyEncoders(control, rig)
     bus = SimulatedBus(epoch_s=time.time() if epoch_s is None else epoch_s)
@@ -197,28 +198,22 @@ def make_recording(
     else:
         ecd = ActorDeployment(bus.attach(), params)
     node_buses = [dsp_bus, ecd.bus]
-    partials = [path.with_name(f".{path.stem}.partial{path.suffix}") for path in paths]
-    loggers = [can.Logger(partial) for partial in partials]
-    bus.listeners.extend(loggers)
-    try:
-        for k in range(int(round(seconds / control.dt_s))):
-            t_s = k * control.dt_s
-            bus.advance(t_s)
-            dsp.tick(t_s)
-            bus.advance(t_s + control.dt_s / 2)
-            ecd.poll(t_s + control.dt_s / 2)
-        bus.advance(seconds + control.dt_s)
-    except BaseException:
-        for logger, partial in zip(loggers, partials, strict=True):
-            logger.stop()
-            partial.unlink(missing_ok=True)
-        raise
-    finally:
-        for node_bus in node_buses:
-            node_bus.shutdown()
-    for logger, partial, path in zip(loggers, partials, paths, strict=True):
-        logger.stop()
-        os.replace(partial, path)
+    with contextlib.ExitStack() as files:
+        loggers = [can.Logger(files.enter_context(written_atomically(path))) for path in paths]
+        bus.listeners.extend(loggers)
+        try:
+            for k in range(int(round(seconds / control.dt_s))):
+                t_s = k * control.dt_s
+                bus.advance(t_s)
+                dsp.tick(t_s)
+                bus.advance(t_s + control.dt_s / 2)
+                ecd.poll(t_s + control.dt_s / 2)
+            bus.advance(seconds + control.dt_s)
+        finally:
+            for node_bus in node_buses:
+                node_bus.shutdown()
+            for logger in loggers:
+                logger.stop()
     metadata = {
         "synthetic": True,
         "made_by": command or "eval.make_recording.make_recording",
@@ -263,16 +258,31 @@ def main(argv: list[str] | None = None) -> dict:
         "--policy", default="long_rod", help="policy experiment: shipped actor or path"
     )
     parser.add_argument(
-        "--seconds", type=float, help="default: one excitation (identification), 30 s (policy)"
+        "--seconds",
+        type=positive(float),
+        help="default: one excitation (identification), 30 s (policy)",
     )
     parser.add_argument("--formats", nargs="+", choices=FORMATS, default=["blf", "asc", "log"])
     parser.add_argument(
         "--out", type=Path, default=RECORDINGS_DIR, help=f"directory (default {RECORDINGS_DIR})"
     )
-    parser.add_argument("--seed", type=int, default=0, help="sensor noise and faults")
+    parser.add_argument(
+        "--seed", type=number(int, at_least=0), default=0, help="sensor noise and faults"
+    )
     parser.add_argument("--nominal", action="store_true", help="the unmodified twin, no noise")
-    parser.add_argument("--drop", type=float, default=0.0, help="share of the DSP's frames lost")
+    parser.add_argument(
+        "--drop",
+        type=number(float, at_least=0, below=1),
+        default=0.0,
+        help="share of the DSP's frames lost",
+    )
     args = parser.parse_args(argv)
+    with user_errors_reported(parser):
+        return _make_recordings(args, command_line("eval.make_recording", argv))
+
+
+def _make_recordings(args: argparse.Namespace, command: str) -> dict:
+    """The tool's body: the recordings its options ask for."""
     control = ControlConfig()
     seconds = args.seconds
     if seconds is None:
@@ -297,7 +307,7 @@ def main(argv: list[str] | None = None) -> dict:
         policy=args.policy,
         drop=args.drop,
         control=control,
-        command=command_line("eval.make_recording", argv),
+        command=command,
     )
     load = 100 * metadata["bus_load"]
     print(

@@ -1,11 +1,13 @@
 """Look at a recorded rig run: what a CAN log holds, as a summary, a CSV and a PNG.
 
-    python -m eval.recording RECORDING [--csv OUT.csv] [--png OUT.png]
+    python -m eval.recording RECORDING [--csv OUT.csv] [--png OUT.png] [--strict]
 
 Reads the log (BLF, ASC, candump ``.log``, TRC, CSV) with ``twin.can.bus_log.read_recording``,
 the project's DBC decoding it into the tidy per-step timeseries, and prints what it found:
 rows and duration, plant starts, missing steps, counter jumps and time gaps, frames skipped
-(unknown identifiers) or rejected (bad length or E2E CRC), modes and actor versions. ``--csv``
+(unknown identifiers) or rejected (bad length or E2E CRC), whether the log was cut short (its
+logger killed mid-write: read up to the cut; ``--strict`` refuses it), modes and actor
+versions. ``--csv``
 writes the timeseries, one row per control step, for a spreadsheet or pandas; ``--png`` plots
 x, θ and the command with the gaps marked.
 """
@@ -19,10 +21,12 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from twin.can.bus_log import Recording, RecordingError, read_recording
+from twin.can.bus_log import read_recording
 from twin.can.protocol import Mode
+from twin.cli import user_errors_reported
 from twin.figures import save_figure
-from twin.training_log import write_text_atomically
+from twin.files import write_text_atomically
+from twin.recorded_run import Recording
 from twin.wrap import break_at_wrap
 
 CSV_COLUMNS = Recording.FLOAT_SERIES + Recording.INT_SERIES + Recording.BOOL_SERIES
@@ -49,6 +53,7 @@ def summary(recording: Recording) -> dict:
         "unknown_ids": info.unknown_ids,
         "rejected_frames": info.rejected_frames,
         "reader_warnings": info.reader_warnings,
+        "truncated": info.truncated.describe() if info.truncated else None,
         "steps_by_mode": modes,
         "actor_versions": versions,
     }
@@ -86,7 +91,9 @@ def plot_recording(recording: Recording, path: Path) -> None:
 
 
 def _shown(value) -> str:
-    """A value as printed; a long list of versions as its count and range."""
+    """A value as printed; a long list of versions as its count and range, None as "no"."""
+    if value is None:
+        return "no"
     if isinstance(value, list) and len(value) > 8:
         return f"{len(value)} ({value[0]} … {value[-1]})"
     return str(value)
@@ -105,20 +112,19 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("recording", type=Path, help="a CAN log (BLF, ASC, .log, TRC, CSV)")
     parser.add_argument("--csv", type=Path, help="write the timeseries here")
     parser.add_argument("--png", type=Path, help="plot x, θ and the command here")
+    parser.add_argument(
+        "--strict", action="store_true", help="refuse a log cut short instead of salvaging it"
+    )
     args = parser.parse_args(argv)
-    if not args.recording.is_file():
-        parser.error(f"{args.recording}: no such file")
-    try:
-        recording = read_recording(args.recording)
-    except RecordingError as error:
-        parser.error(str(error))
-    found = summary(recording)
-    for name, value in found.items():
-        print(f"{name:22s} {_shown(value)}")
-    if args.csv:
-        write_csv(recording, args.csv)
-    if args.png:
-        plot_recording(recording, args.png)
+    with user_errors_reported(parser):
+        recording = read_recording(args.recording, strict=args.strict)
+        found = summary(recording)
+        for name, value in found.items():
+            print(f"{name:22s} {_shown(value)}")
+        if args.csv:
+            write_csv(recording, args.csv)
+        if args.png:
+            plot_recording(recording, args.png)
     return found
 
 

@@ -28,6 +28,8 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from twin.files import written_atomically
+
 #: Chromium headless with software WebGL, quiet and offline (the machine has no internet).
 CHROMIUM_FLAGS = (
     "--headless",
@@ -152,9 +154,8 @@ class Chromium:
     def screenshot(self, path: Path) -> None:
         """The page as PNG, written atomically."""
         data = self.call("Page.captureScreenshot", self._session, format="png")["data"]
-        partial = path.with_name(f".{path.stem}.partial{path.suffix}")
-        partial.write_bytes(base64.b64decode(data))
-        os.replace(partial, path)
+        with written_atomically(path) as partial:
+            partial.write_bytes(base64.b64decode(data))
 
     def close(self) -> None:
         try:

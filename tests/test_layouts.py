@@ -21,9 +21,10 @@ from agents.ddpg import DDPG
 from eval import compare, plots, rollout
 from eval import recording as eval_recording
 from eval.make_recording import SyntheticRig, make_recording, true_parameters
-from twin import identify, layout, train, training_log
-from twin.can.bus_log import Recording, RecordingInfo
+from twin import layout, train, training_log
 from twin.can.link import TICK_SERIES
+from twin.excitation import Excitation
+from twin.recorded_run import Recording, RecordingInfo
 from twin.trial import Trial
 from twin.wrap import break_at_wrap
 
@@ -31,7 +32,7 @@ TRAIN = ["--model", "short_rod", "--seed", "1", "--minutes", "0.05", "--eval-eve
 TRAIN += ["--eval-seconds", "3", "--no-progress"]
 TRAIN += ["--agent", "actor_hidden=[16,16]", "--agent", "critic_hidden=[32,32]"]
 CAN = ["--link", "can", "--ecd", "weight_period_s=1"]
-EXCITATION = identify.Excitation(pulse_pause_s=1.0, chirp_s=2.0, decay_s=2.0)
+EXCITATION = Excitation(pulse_pause_s=1.0, chirp_s=2.0, decay_s=2.0)
 _CONTAINER_KINDS = {1: "Tabs", 2: "Horizontal", 3: "Vertical", 4: "Grid"}
 _PLAYING = 2
 _UNIT = re.compile(r"\[([^\]]+)\]$")
