@@ -27,6 +27,7 @@ from twin.cli import user_errors_reported
 from twin.figures import save_figure
 from twin.files import write_text_atomically
 from twin.recorded_run import Recording
+from twin.wrap import break_at_wrap
 
 CSV_COLUMNS = Recording.FLOAT_SERIES + Recording.INT_SERIES + Recording.BOOL_SERIES
 
@@ -72,7 +73,7 @@ def plot_recording(recording: Recording, path: Path) -> None:
     t = recording.t_s
     axes[0].plot(t, 1e3 * recording.x_m, lw=0.8)
     axes[0].set_ylabel("x [mm]")
-    axes[1].plot(t, recording.theta_rad, lw=0.8)
+    axes[1].plot(*break_at_wrap(t, recording.theta_rad), lw=0.8)
     axes[1].set_ylabel("θ [rad] (0 upright)")
     axes[2].step(t, recording.v_star_applied_m_s, where="post", lw=0.8, label="applied v*")
     axes[2].step(t, recording.v_star_agent_m_s, where="post", lw=0.8, alpha=0.6, label="a·v_max")
