@@ -23,7 +23,7 @@ def plot_trial(trial: Trial, path: Path, title: str, swing_up_time_s: float | No
     axes[1].plot(*break_at_wrap(t, trial.theta_rad), label="θ")
     axes[1].axhspan(-UPRIGHT_RAD, UPRIGHT_RAD, color="green", alpha=0.15, label="upright band")
     axes[1].set_ylabel("θ [rad]")
-    axes[2].step(t, trial.v_star_m_s, where="pre", label="v* applied")
+    axes[2].step(t, trial.v_star_applied_m_s, where="pre", label="v* applied")
     axes[2].step(t, 0.5 * trial.a, where="pre", alpha=0.5, label="a·v_max (policy)")
     axes[2].set_ylabel("v* [m/s]")
     for kind, color in ((Safeguard.POSITION, "tab:red"), (Safeguard.ANGULAR_SPEED, "tab:purple")):

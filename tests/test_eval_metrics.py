@@ -21,7 +21,7 @@ def make_trial(theta, x, safeguard=None, region=None, hard_limit_hit=False):
         v_hat_m_s=zeros,
         omega_hat_rad_s=zeros,
         a=zeros,
-        v_star_m_s=zeros,
+        v_star_applied_m_s=zeros,
         reward=zeros,
         region=np.full(n, Region.B) if region is None else region,
         safeguard=np.zeros(n) if safeguard is None else safeguard,

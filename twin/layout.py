@@ -53,7 +53,7 @@ TRIAL_QUANTITIES = {
     "v_hat_m_s": V_HAT,
     "omega_hat_rad_s": OMEGA_HAT,
     "a": A,
-    "v_star_m_s": V_STAR,
+    "v_star_applied_m_s": V_STAR,
     "reward": REWARD,
     "region": REGION,
     "safeguard": SAFEGUARD,
@@ -61,7 +61,7 @@ TRIAL_QUANTITIES = {
 #: How the trial tab arranges them: the state, then the command and what it earned.
 _TRIAL_COLUMNS = (
     ("x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s"),
-    ("a", "v_star_m_s", "reward", "region", "safeguard"),
+    ("a", "v_star_applied_m_s", "reward", "region", "safeguard"),
 )
 
 

@@ -39,7 +39,7 @@ STEP_SERIES = (
     "estimates/v_hat_m_s",
     "estimates/omega_hat_rad_s",
     "command/a",
-    "command/v_star_m_s",
+    "command/v_star_applied_m_s",
     "reward/r",
     "reward/region",
     "safeguard/position",

@@ -29,13 +29,13 @@ class Trial:
     v_hat_m_s: np.ndarray
     omega_hat_rad_s: np.ndarray
     a: np.ndarray  # the policy's normalised command (NaN at k = 0)
-    v_star_m_s: np.ndarray  # the applied speed command (after safeguards, clipped)
+    v_star_applied_m_s: np.ndarray  # after safeguards, clipped to ±v_max (as task and Recording)
     reward: np.ndarray  # r_k (NaN at k = 0)
     region: np.ndarray
     safeguard: np.ndarray
     hard_limit_hit: bool
 
-    SERIES = ("t_s", "x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s", "a", "v_star_m_s")
+    SERIES = ("t_s", "x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s", "a", "v_star_applied_m_s")
     SERIES += ("reward", "region", "safeguard")
 
 
