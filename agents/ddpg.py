@@ -127,11 +127,8 @@ class DDPG:
         critic_lr, actor_lr = self.critic_lr(step), self.actor_lr(step)
         self.critic_adam.step(critic_lr)
         self.actor_adam.step(actor_lr)
-        torch._foreach_lerp_(
-            [self.target_actor.params, self.target_critic.params],
-            [self.actor.params, self.critic.params],
-            config.kappa,
-        )
+        self.target_actor.params.lerp_(self.actor.params, config.kappa)
+        self.target_critic.params.lerp_(self.critic.params, config.kappa)
         self.update_count += 1
         return {
             "critic_loss": critic_loss,

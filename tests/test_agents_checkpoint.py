@@ -11,6 +11,7 @@ import torch
 from safetensors.numpy import load_file, save_file
 
 from agents import DDPG, DDPGConfig, NumpyActor, load_actor
+from agents import adam as adam_module
 
 SMALL = DDPGConfig(seed=3, memory_size=500, total_steps=1000)
 
@@ -69,6 +70,20 @@ def test_resume_continues_bit_identically(trained, tmp_path):
     train(resumed, obs, range(80, 100))
     assert_same_state(agent, resumed)
     np.testing.assert_array_equal(resumed.act(obs), agent.act(obs))
+
+
+def test_resume_on_the_public_adam_path_continues_bit_identically(monkeypatch, tmp_path):
+    """As above with torch.optim.Adam (used on untested torch releases) saving and resuming."""
+    monkeypatch.setattr(adam_module, "USE_FUSED", False)
+    agent = DDPG(SMALL)
+    obs = train(agent, np.linspace(-0.5, 0.5, 8), range(80))
+    agent.save_training_state(tmp_path / "state.safetensors")
+    resumed = DDPG.load_training_state(tmp_path / "state.safetensors")
+    assert not resumed.actor_adam.fused and not resumed.critic_adam.fused
+    train(agent, obs, range(80, 100))
+    train(resumed, obs, range(80, 100))
+    assert_same_state(agent, resumed)
+    assert resumed.critic_adam.steps.item() == 100
 
 
 def test_the_same_seed_gives_the_same_run_and_another_seed_another():

@@ -1,10 +1,16 @@
-"""The hand-written backward pass, Adam and whole DDPG updates against torch autograd."""
+"""The hand-written backward pass, Adam and whole DDPG updates against torch autograd.
+
+Adam and the updates are checked on both of FlatAdam's paths: torch's private fused kernel
+(used on the releases it is tested on) and public torch.optim.Adam (any other release).
+"""
+
+import warnings
 
 import numpy as np
 import pytest
 import torch
 
-from agents import DDPG, DDPGConfig
+from agents import DDPG, DDPGConfig, adam
 from agents.adam import FlatAdam
 from agents.dense import glorot_uniform, param_count, split_flat
 from agents.mlp import MLP
@@ -49,22 +55,87 @@ def test_hand_gradients_equal_autograd(bound, n_weight_rows):
         assert batch_pass.grad_input is None
 
 
-def test_flat_adam_equals_torch_adam():
+FUSED_IS_TESTED = adam._torch_release() in adam.TESTED_TORCH
+
+
+def _no_private_kernel(*args, **kwargs):
+    raise AssertionError("the public path called torch._fused_adam_")
+
+
+def use_adam_path(monkeypatch, path: str) -> None:
+    """New FlatAdams take `path`; on the public one, torch._fused_adam_ fails if called."""
+    monkeypatch.setattr(adam, "USE_FUSED", path == "fused")
+    if path == "public":
+        monkeypatch.setattr(torch, "_fused_adam_", _no_private_kernel)
+
+
+@pytest.fixture(params=["fused", "public"])
+def adam_path(request, monkeypatch) -> str:
+    if request.param == "fused" and not FUSED_IS_TESTED:
+        pytest.skip(f"the fused kernel is not used on torch {torch.__version__}")
+    use_adam_path(monkeypatch, request.param)
+    return request.param
+
+
+def test_flat_adam_equals_torch_adam(adam_path):
     rng = np.random.default_rng(2)
     start = torch.from_numpy(rng.normal(size=50))
     ours, theirs = start.clone(), start.clone().requires_grad_()
     grad = torch.zeros(50, dtype=torch.float64)
-    adam = FlatAdam(ours, grad)
+    flat_adam = FlatAdam(ours, grad)
+    assert flat_adam.fused == (adam_path == "fused")
     optimizer = torch.optim.Adam([theirs])
     for k, lr in enumerate([1e-3, 5e-3, 2e-2, 1e-4, 3e-3]):
         step_grad = torch.from_numpy(rng.normal(size=50) * 10.0**-k)
         grad.copy_(step_grad)
-        adam.step(lr)
+        flat_adam.step(lr)
         theirs.grad = step_grad.clone()
         optimizer.param_groups[0]["lr"] = lr
         optimizer.step()
         torch.testing.assert_close(ours, theirs.detach(), rtol=0, atol=1e-14)
     assert not torch.equal(ours, start)
+    assert flat_adam.steps.item() == 5
+
+
+@pytest.mark.parametrize(
+    "version, forced, fused",
+    [
+        ("2.13.0+cpu", None, True),
+        ("2.14.1", None, True),
+        ("2.13.0a0+git1b2c3d4", None, True),  # a user's own build of a tested release
+        ("2.13.0+cpu", "0", True),
+        ("2.13.0+cpu", "1", False),
+        ("2.12.1", None, False),
+        ("2.15.0.dev20270101", None, False),
+        ("3.0.0", None, False),
+    ],
+)
+def test_the_fused_kernel_runs_only_on_tested_releases_unless_forced_off(
+    monkeypatch, version, forced, fused
+):
+    monkeypatch.setattr(torch, "__version__", version)
+    if forced is None:
+        monkeypatch.delenv(adam.FORCE_PUBLIC_ENV, raising=False)
+    else:
+        monkeypatch.setenv(adam.FORCE_PUBLIC_ENV, forced)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert adam._fused_by_default() == fused
+    untested = adam._torch_release() not in adam.TESTED_TORCH
+    assert [str(w.message) for w in caught] == (
+        [
+            f"torch {version} is not a release the fused Adam kernel is tested on (2.13, 2.14): "
+            "using torch.optim.Adam, the same update but slower"
+        ]
+        if untested
+        else []
+    )
+
+
+def test_a_bad_force_value_is_an_error(monkeypatch):
+    monkeypatch.setenv(adam.FORCE_PUBLIC_ENV, "yes")
+    with pytest.raises(ValueError, match=r"CO3620_PUBLIC_ADAM must be 0 or 1, got 'yes'"):
+        adam._fused_by_default()
 
 
 def filled_agent(config: DDPGConfig, dtype=torch.float32, transitions=300) -> DDPG:
@@ -85,7 +156,7 @@ def filled_agent(config: DDPGConfig, dtype=torch.float32, transitions=300) -> DD
         {"huber_critic_loss": True, "critic_grad_clip_norm": 0.05},
     ],
 )
-def test_updates_equal_the_autograd_reference(options):
+def test_updates_equal_the_autograd_reference(options, adam_path):
     """Ten whole updates (both costs, Adam, targets) in float64, from the same batches."""
     agent = filled_agent(DDPGConfig(seed=4, **options), torch.float64)
     reference = AutogradDDPG(agent)
@@ -106,3 +177,24 @@ def test_the_clip_option_is_active_in_the_comparison():
     free.update(0)
     assert torch.linalg.vector_norm(clipped.critic.grad) == pytest.approx(0.05, rel=1e-4)
     assert torch.linalg.vector_norm(free.critic.grad) > 0.1
+
+
+@pytest.mark.skipif(not FUSED_IS_TESTED, reason="the fused kernel is not used on this torch")
+@pytest.mark.parametrize("dtype, atol", [(torch.float32, 1e-6), (torch.float64, 1e-14)])
+def test_the_public_path_follows_the_fused_one(monkeypatch, dtype, atol):
+    """100 updates on each path end at the same weights to a few units in the last place.
+
+    Adam moves each weight by up to β ≈ 1e-3 a step, so a different update would show; the
+    paths round differently (≈ 1e-7 apart in float32 here), so they are not compared bit for bit.
+    """
+    agents = {}
+    for path in ("fused", "public"):
+        use_adam_path(monkeypatch, path)
+        agents[path] = filled_agent(DDPGConfig(seed=5), dtype)
+        for step in range(100):
+            agents[path].update(step)
+    for name, net in agents["public"]._networks().items():
+        fused = agents["fused"]._networks()[name].params
+        torch.testing.assert_close(net.params, fused, rtol=0, atol=atol, msg=name)
+    for name in ("actor_adam", "critic_adam"):
+        assert getattr(agents["public"], name).steps.item() == 100
