@@ -42,10 +42,11 @@ def _torch_release() -> tuple[int, int]:
 
 def _fused_by_default() -> bool:
     forced = os.environ.get(FORCE_PUBLIC_ENV, "0")
-    if forced not in ("0", "1"):
-        raise ValueError(f"{FORCE_PUBLIC_ENV} must be 0 or 1, got {forced!r}")
     if forced == "1":
         return False
+    if forced not in ("0", ""):
+        # Both paths compute the same update: a wrong value is worth a warning, not a stop.
+        warnings.warn(f"{FORCE_PUBLIC_ENV} must be 0 or 1, got {forced!r}: ignored", stacklevel=2)
     if _torch_release() in TESTED_TORCH:
         return True
     tested = ", ".join(f"{major}.{minor}" for major, minor in TESTED_TORCH)

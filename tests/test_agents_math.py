@@ -132,10 +132,11 @@ def test_the_fused_kernel_runs_only_on_tested_releases_unless_forced_off(
     )
 
 
-def test_a_bad_force_value_is_an_error(monkeypatch):
+def test_a_bad_force_value_is_named_and_ignored(monkeypatch):
     monkeypatch.setenv(adam.FORCE_PUBLIC_ENV, "yes")
-    with pytest.raises(ValueError, match=r"CO3620_PUBLIC_ADAM must be 0 or 1, got 'yes'"):
-        adam._fused_by_default()
+    monkeypatch.setattr(torch, "__version__", "2.13.0")
+    with pytest.warns(UserWarning, match=r"^CO3620_PUBLIC_ADAM must be 0 or 1, got 'yes': ignored"):
+        assert adam._fused_by_default()
 
 
 def filled_agent(config: DDPGConfig, dtype=torch.float32, transitions=300) -> DDPG:
