@@ -6,8 +6,8 @@ arithmetic at these sizes. The kernel is private, so it is used only on the torc
 `TESTED_TORCH`, where tests/test_agents_math.py checks it against torch.optim.Adam. On any other
 release, or with the environment variable `CO3620_PUBLIC_ADAM=1` (read at import; the tests
 set `USE_FUSED` instead), the same update runs through public torch.optim.Adam (single-tensor
-implementation, ≈ 0.35 ms more per DDPG update here); the two agree to float rounding, so a
-checkpoint resumes bit-identically only on the path that wrote it.
+implementation, 0.4–0.6 ms more per DDPG update here: agents/README.md); the two agree to float
+rounding, so a checkpoint resumes bit-identically only on the path that wrote it.
 
 Parameters and gradients are single flat, contiguous vectors of the same layout, which the
 fused CPU kernel needs to be correct (libraries.md: it silently goes wrong when a gradient's
