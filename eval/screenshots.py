@@ -28,6 +28,7 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from twin.cli import positive, user_errors_reported
 from twin.files import written_atomically
 
 #: Chromium headless with software WebGL, quiet and offline (the machine has no internet).
@@ -220,10 +221,10 @@ def main(argv: list[str] | None = None) -> list[Path]:
     )
     parser.add_argument("recordings", nargs="+", type=Path, help=".rrd files")
     parser.add_argument("--out", type=Path, default=Path("docs"), help="directory of the PNGs")
-    parser.add_argument("--width", type=int, default=1600, help="window width [px]")
-    parser.add_argument("--height", type=int, default=1000, help="window height [px]")
+    parser.add_argument("--width", type=positive(int), default=1600, help="window width [px]")
+    parser.add_argument("--height", type=positive(int), default=1000, help="window height [px]")
     parser.add_argument(
-        "--wait-s", type=float, default=60.0, help="time to let the viewer load [s]"
+        "--wait-s", type=positive(float), default=60.0, help="time to let the viewer load [s]"
     )
     args = parser.parse_args(argv)
     for recording in args.recordings:
@@ -231,13 +232,14 @@ def main(argv: list[str] | None = None) -> list[Path]:
             parser.error(f"no such recording: {recording}")
     if chromium_executable() is None:
         parser.error("chromium is not installed (apt-get install chromium)")
-    args.out.mkdir(parents=True, exist_ok=True)
     written = []
-    for recording in args.recordings:
-        path = args.out / f"{recording.stem}.png"
-        screenshot(recording, path, width=args.width, height=args.height, wait_s=args.wait_s)
-        print(path)
-        written.append(path)
+    with user_errors_reported(parser):
+        args.out.mkdir(parents=True, exist_ok=True)
+        for recording in args.recordings:
+            path = args.out / f"{recording.stem}.png"
+            screenshot(recording, path, width=args.width, height=args.height, wait_s=args.wait_s)
+            print(path)
+            written.append(path)
     return written
 
 

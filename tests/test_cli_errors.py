@@ -159,6 +159,8 @@ RECORDING_CASES = [
 ]
 ROLLOUT = ["--policy", "long_rod", "--seconds", "0.1", "--out", "{tmp}/out"]
 EVALUATION_CASES = [
+    ("eval.screenshots", ["{tmp}/gone.rrd"], "no such recording: {tmp}/gone.rrd"),
+    ("eval.screenshots", ["{tmp}/gone.rrd", "--wait-s", "0"], "argument --wait-s: must be"),
     ("eval.rollout", ["--policy", "long_rod", "--seconds", "x"], "--seconds"),
     ("eval.rollout", [*ROLLOUT, "--seconds", "-1"], "argument --seconds: must be a float > 0"),
     ("eval.rollout", [*ROLLOUT, "--x-ref", "0.5"], "x_ref_m must lie within ±x_safe"),
