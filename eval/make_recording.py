@@ -54,13 +54,12 @@ from twin.can.excite import Exciter
 from twin.can.faults import Faults, FaultyBus
 from twin.can.protocol import Format
 from twin.can.weights import WeightSender
-from twin.cli import number, positive, user_errors_reported
+from twin.cli import command_line, number, positive, user_errors_reported
 from twin.config import ControlConfig
 from twin.excitation import Excitation
 from twin.files import RECORDINGS_DIR, write_text_atomically, written_atomically
 from twin.identify.parameters import model_params, nominal_values
 from twin.sensors import Encoders
-from twin.training_log import command_line
 
 FORMATS = ("blf", "asc", "log", "trc", "csv")
 #: How the synthetic rig differs from the model: factors on the model's values, and the θ

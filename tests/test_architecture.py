@@ -79,7 +79,7 @@ def test_the_check_sees_imports(tmp_path):
 
 
 #: What runs beside a real DSP, and what it must not load, directly or through what it imports.
-LIGHT = {"twin.can.excite": ("scipy", "matplotlib", "twin.identify")}
+LIGHT = {"twin.can.excite": ("scipy", "matplotlib", "twin.identify", "torch", "mujoco", "rerun")}
 
 
 @pytest.mark.parametrize("module", sorted(LIGHT))

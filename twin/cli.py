@@ -6,6 +6,7 @@ missing, unreadable, malformed, truncated or foreign, an unknown name, a folder 
 run, a value out of range), a checkpoint that does not fit (:class:`CheckpointError`), or an
 ``OSError`` on a file the user named. Anything else is a bug and keeps its traceback.
 Option values out of range are the parser's own errors: ``type=positive(float)`` and the like.
+And how a tool's run is named in what it writes: ``command_line``.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import argparse
 import contextlib
 import math
 import operator
+import shlex
+import sys
 from collections.abc import Callable, Iterator
 
 from agents.checkpoint import CheckpointError
@@ -67,3 +70,9 @@ def number(
 def positive(kind: type[int] | type[float]) -> Callable[[str], int | float]:
     """An argparse ``type=``: a finite ``kind`` > 0 (a duration, a count)."""
     return number(kind, above=0)
+
+
+def command_line(module: str, argv: list[str] | None) -> str:
+    """``python -m module ARGS`` as a shell reads it: what made a run or a log, for its
+    metadata (``argv`` as given to a ``main``, else the process's own arguments)."""
+    return shlex.join(["python", "-m", module, *(sys.argv[1:] if argv is None else argv)])

@@ -25,12 +25,12 @@ from pathlib import Path
 import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
-from twin import overrides, training_log
+from twin import overrides
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 from twin.can.faults import Faults
 from twin.can.link import CanSource, LinkConfig
-from twin.cli import InputError, user_errors_reported
+from twin.cli import InputError, command_line, user_errors_reported
 from twin.config import ControlConfig
 from twin.files import timestamped_output
 from twin.trainer import (
@@ -204,7 +204,7 @@ def _resumed(run_dir: Path, *, realtime: bool, made_by: str) -> Trainer:
 def main(argv: list[str] | None = None) -> Path:
     parser = build_parser()
     args = parser.parse_args(argv)
-    made_by = training_log.command_line("twin.train", argv)
+    made_by = command_line("twin.train", argv)
     with user_errors_reported(parser):
         if args.resume is not None:
             out = args.resume

@@ -15,8 +15,6 @@ trainer has none).
 from __future__ import annotations
 
 import json
-import shlex
-import sys
 from pathlib import Path
 
 import mujoco
@@ -140,12 +138,6 @@ def trial_array(entry: dict) -> np.ndarray:
 
 def trial_from_array(array: np.ndarray, entry: dict) -> Trial:
     return Trial(*array, hard_limit_hit=entry["hard_limit_hit"])
-
-
-def command_line(module: str, argv: list[str] | None) -> str:
-    """``python -m module ARGS`` as a shell reads it: what made a run or a log, for its
-    metadata (``argv`` as given to a ``main``, else the process's own arguments)."""
-    return shlex.join(["python", "-m", module, *(sys.argv[1:] if argv is None else argv)])
 
 
 def write_outputs(out: Path, trainer) -> None:

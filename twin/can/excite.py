@@ -33,7 +33,7 @@ from twin import overrides
 from twin.can import protocol
 from twin.can.bus_log import metadata_path
 from twin.can.protocol import FrameError, Mode
-from twin.cli import InputError, user_errors_reported
+from twin.cli import InputError, command_line, user_errors_reported
 from twin.config import ControlConfig
 from twin.excitation import Excitation
 from twin.files import (
@@ -42,7 +42,6 @@ from twin.files import (
     write_text_atomically,
     written_atomically,
 )
-from twin.training_log import command_line
 
 _MEASURED_ID = protocol.DATABASE.get_message_by_name("DspMeasured").frame_id
 #: Without a DspMeasured for this long the CLI gives up: no DSP on the bus.
