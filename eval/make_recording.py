@@ -136,7 +136,7 @@ class ActorDeployment:
             if name == "DspHeartbeat" and self.sender.done(signals["ActiveVersion"]) is not None:
                 self.active_at_s = now_s
             elif name == "WeightsNack":
-                self.sender.nack(signals["Version"], signals["Index"], signals["Count"])
+                self.sender.nack(signals)
         for frame in self.sender.frames(self.frames_per_period, now_s):
             self.bus.send(frame)
 

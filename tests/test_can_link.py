@@ -16,6 +16,7 @@ import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin.can import protocol
+from twin.can.bus import frame_bits
 from twin.can.dsp import DSP, DSPConfig
 from twin.can.ecd import ECD, ECDConfig
 from twin.can.faults import Faults
@@ -186,11 +187,15 @@ def test_faults_never_pair_across_a_gap_nor_switch_to_a_partial_actor(harness, f
         assert rejected + link.ecd.counters["rejected_frames"] > 0
 
 
-def test_corrupted_weight_chunks_are_rejected_and_the_last_good_actor_kept(harness):
+def test_corrupted_weight_frames_cost_their_blocks_and_every_set_gets_through(harness):
     config = LinkConfig(dsp=FAST.dsp, ecd=FAST.ecd, faults=Faults(corrupt=0.01, seed=2))
     h = harness(config=config)
     h.run(8.0)
-    assert h.link.dsp.counters["rejected_sets"] > 0 and len(h.switches) >= 2
+    receiver, sender = h.link.dsp.receiver, h.link.ecd.sender
+    assert receiver.counts["bad_blocks"] > 0 and sender.counts["blocks_resent"] > 0
+    assert h.link.dsp.counters["rejected_sets"] == 0  # no set failed as a whole
+    assert [v for _, v in h.switches] == list(range(1, len(h.switches) + 1))
+    assert len(h.switches) >= 12  # every 0.5 s, as on a clean link
 
 
 @pytest.mark.parametrize("on_loss", ["hold", "stop"])
@@ -242,7 +247,9 @@ def test_transfer_times_and_idle_bus_load_of_the_full_actor(harness):
         ((_, begun_s, switched_s),) = h.link.dsp.accepted
         durations[fmt] = switched_s - begun_s
         idle = h.link.bus.stats.window_loads()[2:4]
-    assert 1.6 < durations[Format.FLOAT32] < 1.9
+    # 11,862 chunks, 742 block checks, begin and commit, paced to 90 % of the bitrate
+    paced_s = (11_862 + 742 + 2) * frame_bits(8) / (0.9 * 1e6)
+    assert paced_s - 0.02 < durations[Format.FLOAT32] < paced_s + 0.04  # + the DSP's tick
     assert durations[Format.FLOAT16] == pytest.approx(durations[Format.FLOAT32] / 2, rel=0.05)
     expected = (50 * 5 * 135 + 10 * 135 + 10 * 95 + 5 * 95) / 1e6  # step frames, beats, mode
     assert idle == pytest.approx([expected] * 2, rel=1e-3)

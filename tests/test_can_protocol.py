@@ -14,7 +14,7 @@ README = Path(protocol.__file__).with_name("README.md")
 
 
 def test_every_frame_is_classic_with_an_11_bit_id_and_at_most_8_bytes():
-    assert len(DATABASE.messages) == 13
+    assert len(DATABASE.messages) == 14
     for message in DATABASE.messages:
         assert not message.is_extended_frame and message.frame_id < 0x800, message.name
         assert 0 < message.length <= 8, message.name

@@ -1,4 +1,5 @@
-"""Weight transfer: only a complete set with a matching CRC-32 is ever handed out."""
+"""Weight transfer: only a set whose every block and whole image check is ever handed out,
+and a bad frame costs its block, not the set."""
 
 import numpy as np
 import pytest
@@ -6,10 +7,16 @@ import pytest
 from agents.config import DDPGConfig
 from agents.dense import param_count
 from twin.can import protocol
-from twin.can.protocol import Format
-from twin.can.weights import WeightReceiver, WeightSender, WeightSetError, chunk_count
+from twin.can.protocol import BLOCK_CHUNKS, Format
+from twin.can.weights import (
+    WeightReceiver,
+    WeightSender,
+    WeightSetError,
+    block_count,
+    chunk_count,
+)
 
-N_PARAMS = 100  # 400 bytes as float32: 67 chunks
+N_PARAMS = 100  # 400 bytes as float32: 67 chunks in 5 blocks (16, 16, 16, 16, 3)
 
 
 @pytest.fixture
@@ -26,6 +33,8 @@ def deliver(frames, receiver, now_s=0.0):
             receiver.begin(s["Version"], s["Params"], s["Format"], now_s)
         elif name == "WeightsChunk":
             accepted = receiver.chunk(s["Index"], s["Data"]) or accepted
+        elif name == "WeightsBlock":
+            accepted = receiver.block(s["Version"], s["Block"], s["Crc32"]) or accepted
         elif name == "WeightsCommit":
             accepted = receiver.commit(s["Version"], s["Crc32"]) or accepted
     return accepted
@@ -37,10 +46,31 @@ def transfer(params, fmt=Format.FLOAT32, version=1):
     return sender, sender.frames(10**6, now_s=0.0)
 
 
+def position(chunk):
+    """Where chunk ``chunk`` stands among a whole transfer's frames (begin, then blocks of 16
+    chunks each followed by its WeightsBlock)."""
+    return 1 + chunk + chunk // BLOCK_CHUNKS
+
+
+def answer(sender, receiver, now_s=0.0):
+    """The NACKs due, answered by the sender: the frames it sends again."""
+    for nack in receiver.nacks(now_s):
+        sender.nack(protocol.decode(protocol.encode("WeightsNack", nack))[1])
+    return sender.frames(10**6, now_s)
+
+
+def names(frames):
+    return [protocol.decode(f)[0] for f in frames]
+
+
 @pytest.mark.parametrize("fmt", list(Format))
 def test_a_complete_set_arrives_exactly(params, fmt):
     _, frames = transfer(params, fmt)
-    assert len(frames) == chunk_count(N_PARAMS * (4 if fmt is Format.FLOAT32 else 2)) + 2
+    chunks = chunk_count(N_PARAMS * (4 if fmt is Format.FLOAT32 else 2))
+    assert len(frames) == chunks + block_count(chunks) + 2
+    sent = names(frames)
+    assert sent[0] == "WeightsBegin" and sent[-1] == "WeightsCommit"
+    assert sent[BLOCK_CHUNKS + 1] == "WeightsBlock" and sent[-2] == "WeightsBlock"
     accepted = deliver(frames, WeightReceiver(N_PARAMS))
     expected = params if fmt is Format.FLOAT32 else params.astype(np.float16).astype(np.float32)
     assert accepted.version == 1 and accepted.params.dtype == np.float32
@@ -51,20 +81,23 @@ def test_the_full_actor_is_11862_chunks_as_float32_and_5931_as_float16():
     n = param_count(DDPGConfig().actor_sizes)
     assert n == 17_793
     assert chunk_count(4 * n) == 11_862 and chunk_count(2 * n) == 5_931
+    assert block_count(11_862) == 742 and block_count(5_931) == 371
 
 
-def test_a_set_missing_a_chunk_is_never_handed_out_and_the_chunk_is_asked_for(params):
+def test_a_lost_chunk_costs_only_itself_asked_for_at_its_blocks_check(params):
     sender, frames = transfer(params)
     receiver = WeightReceiver(N_PARAMS)
-    assert deliver(frames[:4] + frames[6:], receiver) is None  # chunks 3 and 4 lost
+    lost = {position(3), position(4)}
+    assert deliver([f for i, f in enumerate(frames) if i not in lost], receiver) is None
     assert receiver.active_version == 0
     (nack,) = receiver.nacks(now_s=0.0)
-    assert nack == {"Version": 1, "Index": 3, "Count": 2}
+    assert nack == {"Version": 1, "Block": 0, "Chunks": 0b11000}
     assert receiver.nacks(now_s=0.05) == []  # not again before nack_period_s
-    sender.nack(**{k.lower(): v for k, v in nack.items()})
+    sender.nack(protocol.decode(protocol.encode("WeightsNack", nack))[1])
     resent = sender.frames(10**6, now_s=0.0)
-    assert [protocol.decode(f)[0] for f in resent] == ["WeightsChunk"] * 2 + ["WeightsCommit"]
+    assert names(resent) == ["WeightsChunk"] * 2 + ["WeightsBlock", "WeightsCommit"]
     np.testing.assert_array_equal(deliver(resent, receiver).params, params)
+    assert sender.counts == {"restarts": 0, "blocks_resent": 1, "chunks_resent": 2}
 
 
 def test_chunks_may_arrive_after_the_commit(params):
@@ -74,14 +107,57 @@ def test_chunks_may_arrive_after_the_commit(params):
     assert deliver(frames[-2:-1], receiver).version == 1
 
 
-def test_a_corrupted_chunk_fails_the_crc_and_the_whole_set_is_asked_for_again(params):
-    _, frames = transfer(params)
-    frames[5].data[4] ^= 0x10
+def test_a_corrupted_chunk_costs_its_block_not_the_set(params):
+    sender, frames = transfer(params)
+    frames[position(20)].data[4] ^= 0x10  # a chunk of block 1
+    receiver = WeightReceiver(N_PARAMS)
+    assert deliver(frames, receiver) is None and receiver.counts["bad_blocks"] == 1
+    resent = answer(sender, receiver)
+    assert names(resent) == ["WeightsChunk"] * BLOCK_CHUNKS + ["WeightsBlock", "WeightsCommit"]
+    assert protocol.decode(resent[0])[1]["Index"] == BLOCK_CHUNKS
+    np.testing.assert_array_equal(deliver(resent, receiver).params, params)
+    assert sender.counts["restarts"] == 0
+
+
+def test_a_chunk_number_beyond_the_set_is_discarded_and_its_chunk_asked_for(params):
+    sender, frames = transfer(params)
+    frames[position(5)].data[1] ^= 0x80  # Index 5 -> 32773, beyond the 67 chunks
+    receiver = WeightReceiver(N_PARAMS)
+    assert deliver(frames, receiver) is None and receiver.counts["out_of_range"] == 1
+    resent = answer(sender, receiver)
+    assert names(resent) == ["WeightsChunk", "WeightsBlock", "WeightsCommit"]
+    np.testing.assert_array_equal(deliver(resent, receiver).params, params)
+
+
+def test_a_lost_block_check_is_asked_for_alone_after_the_commit(params):
+    sender, frames = transfer(params)
+    receiver = WeightReceiver(N_PARAMS)
+    check = position(BLOCK_CHUNKS) - 1  # block 0's
+    assert deliver(frames[:check] + frames[check + 1 :], receiver) is None
+    resent = answer(sender, receiver)
+    assert names(resent) == ["WeightsBlock", "WeightsCommit"]
+    assert deliver(resent, receiver).version == 1
+
+
+def test_a_set_failing_the_whole_images_crc_is_asked_for_again_from_the_begin(params):
+    sender, frames = transfer(params)
+    name, commit = protocol.decode(frames[-1])
+    frames[-1] = protocol.encode(name, commit | {"Crc32": commit["Crc32"] ^ 1})
     receiver = WeightReceiver(N_PARAMS)
     with pytest.raises(WeightSetError, match="CRC-32"):
         deliver(frames, receiver)
     assert receiver.active_version == 0
-    assert receiver.nacks(now_s=0.0) == [{"Version": 1, "Index": 0, "Count": 0}]
+    assert receiver.nacks(now_s=0.0) == [{"Version": 1, "Restart": 1}]
+    sender.nack({"Version": 1, "Block": 0, "Chunks": 0, "Restart": 1})
+    assert sender.counts["restarts"] == 1 and len(sender.transfer.queue) == len(frames)
+
+
+def test_a_corrupted_begin_or_commit_fails_its_e2e_check(params):
+    _, frames = transfer(params)
+    for frame in (frames[0], frames[-1]):
+        frame.data[2] ^= 0x01
+        with pytest.raises(protocol.FrameError, match="E2E CRC"):
+            protocol.decode(frame)
 
 
 def test_a_set_of_the_wrong_size_is_rejected_with_a_clear_error(params):
@@ -90,7 +166,7 @@ def test_a_set_of_the_wrong_size_is_rejected_with_a_clear_error(params):
     with pytest.raises(WeightSetError, match="has 99 parameters, this actor needs 100"):
         deliver(frames[:1], receiver)
     assert deliver(frames[1:], receiver) is None
-    assert receiver.stray_frames == len(frames) - 2  # the chunks; its commit is known
+    assert receiver.counts["stray_frames"] == len(frames) - 2  # chunks, checks; not the commit
     assert receiver.nacks(now_s=0.0) == []  # the same set again would fail again
 
 
@@ -113,7 +189,7 @@ def test_a_new_begin_drops_the_unfinished_set(params):
     receiver = WeightReceiver(N_PARAMS)
     deliver(old[:-1], receiver)  # set 1 complete but for its commit
     assert deliver(new[:1] + new[6:], receiver) is None  # chunks 0-4 of set 2 missing
-    assert receiver.nacks(now_s=0.0) == [{"Version": 2, "Index": 0, "Count": 5}]
+    assert receiver.nacks(now_s=0.0) == [{"Version": 2, "Block": 0, "Chunks": 0b11111}]
     assert deliver(old[-1:], receiver) is None  # set 1's commit comes too late
     assert receiver.active_version == 0
 

@@ -46,8 +46,10 @@ _MESSAGES = {name: protocol.DATABASE.get_message_by_name(name) for name in _TIME
 _OTHER_IDS = {m.frame_id for m in protocol.DATABASE.messages} - {
     m.frame_id for m in _MESSAGES.values()
 }
-_WEIGHT_FRAMES = ("WeightsBegin", "WeightsChunk", "WeightsCommit")
-_BEGIN, _CHUNK, _COMMIT = (protocol.DATABASE.get_message_by_name(name) for name in _WEIGHT_FRAMES)
+_WEIGHT_FRAMES = ("WeightsBegin", "WeightsChunk", "WeightsBlock", "WeightsCommit")
+_BEGIN, _CHUNK, _BLOCK, _COMMIT = (
+    protocol.DATABASE.get_message_by_name(name) for name in _WEIGHT_FRAMES
+)
 _HEADER_SIGNALS = {"Crc", "Step", "Boot"}
 #: A step whose frames follow the previous step's by more than this many T_s is a time gap.
 _TIME_GAP_STEPS = 1.5
@@ -197,7 +199,7 @@ def read_weight_sets(
     parameter vectors, reassembled as the DSP does: whole and CRC-checked, or not at all."""
     path = Path(path)
     wanted = None if versions is None else set(versions)
-    ids = {message.frame_id for message in (_BEGIN, _CHUNK, _COMMIT)}
+    ids = {message.frame_id for message in (_BEGIN, _CHUNK, _BLOCK, _COMMIT)}
     receiver, taking, sets = None, False, {}
     with _reader(path) as reader:
         for frame in reader:
@@ -217,6 +219,10 @@ def read_weight_sets(
                     continue
                 if name == "WeightsChunk":
                     complete = receiver.chunk(signals["Index"], signals["Data"])
+                elif name == "WeightsBlock":
+                    complete = receiver.block(
+                        signals["Version"], signals["Block"], signals["Crc32"]
+                    )
                 else:
                     complete = receiver.commit(signals["Version"], signals["Crc32"])
             except (protocol.FrameError, WeightSetError):

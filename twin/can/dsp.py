@@ -255,6 +255,8 @@ class DSP:
             self.receiver.begin(signals["Version"], signals["Params"], signals["Format"], now_s)
         elif name == "WeightsChunk":
             accepted = self.receiver.chunk(signals["Index"], signals["Data"])
+        elif name == "WeightsBlock":
+            accepted = self.receiver.block(signals["Version"], signals["Block"], signals["Crc32"])
         elif name == "WeightsCommit":
             accepted = self.receiver.commit(signals["Version"], signals["Crc32"])
         if accepted is not None:

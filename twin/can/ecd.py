@@ -164,14 +164,13 @@ class ECD:
         elif name == "DspHeartbeat":
             if self.dsp_boot is not None and signals["Boot"] != self.dsp_boot:
                 self.counters["dsp_restarts"] += 1
-                if self.sender.transfer is not None:  # the DSP lost it: from the begin again
-                    self.sender.nack(self.sender.transfer.version, 0, 0)
+                self.sender.restart()  # the DSP lost the transfer in progress
             self.dsp_boot, self.dsp_version = signals["Boot"], signals["ActiveVersion"]
             done = self.sender.done(self.dsp_version)
             if done is not None:
                 self.transfers.append((done.version, done.started_s, now_s))
         elif name == "WeightsNack":
-            self.sender.nack(signals["Version"], signals["Index"], signals["Count"])
+            self.sender.nack(signals)
 
     def _learn(self, transition: Transition) -> None:
         if not self.learning or transition.mode is not Mode.TRAIN:

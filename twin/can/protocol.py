@@ -24,6 +24,7 @@ BOOT_MODULO = 1 << 4  # Boot signals
 VERSION_MODULO = 1 << 16  # weight-set versions; 0 means "no actor"
 CHUNK_BYTES = 6  # image bytes per WeightsChunk
 MAX_CHUNKS = 1 << 16  # WeightsChunk.Index is 16 bits
+BLOCK_CHUNKS = 16  # chunks per WeightsBlock check; WeightsNack.Chunks has a bit for each
 
 #: The five frames a DSP sends each control step: the state (o_k) first, then the command.
 STATE_FRAMES = ("DspMeasured", "DspEstimated", "DspSetpoints")
