@@ -5,6 +5,8 @@ consecutive steps; every actor the DSP switches to against a set the ECD sent.
 """
 
 import dataclasses
+import logging
+import re
 import threading
 import time
 
@@ -18,7 +20,8 @@ from agents.ddpg import DDPG
 from twin.can import protocol
 from twin.can.bus import frame_bits
 from twin.can.dsp import DSP, DSPConfig
-from twin.can.ecd import ECD, ECDConfig
+from twin.can.ecd import ECD, ECDConfig, LinkStalled
+from twin.can.events import EventLog
 from twin.can.faults import Faults
 from twin.can.link import Link, LinkConfig
 from twin.can.protocol import Format, Mode
@@ -295,3 +298,57 @@ def test_the_nodes_run_on_plain_python_can_buses_in_two_threads_on_the_wall_cloc
     ecd_bus.shutdown()
     assert dsp.active_version >= 2 and dsp.mode is Mode.TRAIN
     assert ecd.step > 50 and len(ecd.transfers) >= 1  # the DSP reported a set it got
+
+
+def stall(link, seconds):
+    """Run the link until the ECD's check says it stalled (within ``seconds``); its message."""
+    for _ in range(round(seconds / 0.02)):
+        link.step()
+        try:
+            link.ecd.check_link(link.now_s)
+        except LinkStalled as stalled:
+            return str(stalled)
+    raise AssertionError(f"no stall in {seconds} s")
+
+
+def test_a_dsp_off_the_bus_stalls_the_link_and_it_trains_again_when_back(harness):
+    ecd = dataclasses.replace(FAST.ecd, stall_timeout_s=1.0)
+    h = harness(config=dataclasses.replace(FAST, ecd=ecd))
+    h.run(2.0)
+    link = h.link
+    link.connect_dsp(False)
+    unplugged_s = link.now_s
+    message = stall(link, 3.0)
+    assert link.now_s - unplugged_s == pytest.approx(1.0, abs=0.1)  # the last steps learnt
+    assert message.startswith("the CAN link stalled: no training step for 1.0 s; ")
+    heard = re.search(r"; no DSP heartbeat for ([\d.]+) s \(since t = ([\d.]+) s\); ", message)
+    assert unplugged_s - 0.15 < float(heard[2]) < unplugged_s  # heartbeats every 100 ms
+    assert float(heard[1]) == pytest.approx(link.now_s - float(heard[2]), abs=0.06)
+    assert "it last ran actor v" in message and "; 0 frames failed their checks" in message
+    assert link.dsp.heartbeat_lost and link.dsp.mode is Mode.RUN  # holds with its last actor
+    link.connect_dsp(True)
+    steps = link.ecd.step
+    h.run(1.0)
+    assert link.dsp.mode is Mode.TRAIN and link.ecd.step > steps + 30
+    link.ecd.check_link(link.now_s)  # no stall any more
+    h.check_transitions()
+
+
+def test_a_dsp_that_refuses_every_set_stalls_the_link_saying_so(harness):
+    ecd = dataclasses.replace(FAST.ecd, stall_timeout_s=2.0)
+    h = harness(config=dataclasses.replace(FAST, ecd=ecd))
+    h.link.dsp.receiver.n_params += 1  # as if the DSP were built for another actor
+    message = stall(h.link, 3.0)
+    assert "the DSP is in mode STOP; no actor accepted (1 weight sets sent, 1 rejected" in message
+    assert h.link.ecd.status(h.link.now_s) in message
+
+
+def test_repeated_events_are_logged_once_a_minute_with_their_count(caplog):
+    events = EventLog(logging.getLogger("test"), "DSP")
+    with caplog.at_level(logging.WARNING):
+        for t_s in np.arange(0, 100, 0.5):
+            events.note("rejected_frame", f"frame dropped at {t_s}", t_s)
+    assert caplog.messages == [
+        "DSP: frame dropped at 0.0",
+        "DSP: frame dropped at 60.0 (120 times rejected_frame in the last 60 s)",
+    ]

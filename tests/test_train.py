@@ -3,7 +3,9 @@
 import argparse
 import dataclasses
 import json
+import re
 import shutil
+from pathlib import Path
 
 import can
 import numpy as np
@@ -16,7 +18,10 @@ from twin import overrides, train, training_log
 from twin.can import protocol
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
+from twin.can.link import Link
+from twin.cli import STOPPED_STATUS
 from twin.snapshot import load_state, save_state
+from twin.trainer import last_checkpoint
 
 SHORT = ["--minutes", "0.1", "--eval-every", "0.05", "--checkpoint-every", "0.05"]
 SHORT += ["--eval-seconds", "2", "--no-progress"]
@@ -287,3 +292,39 @@ def test_the_allowed_fields_leave_out_what_the_trainer_sets():
     assert allowed == [
         f.name for f in dataclasses.fields(DDPGConfig) if f.name not in train.AGENT_SET_BY
     ]
+
+
+def test_a_can_run_whose_dsp_leaves_the_bus_stops_cleanly_and_resumes(
+    tmp_path, capsys, monkeypatch
+):
+    run_dir = tmp_path / "run"
+    step = Link.step
+
+    def unplugging(link, poll_ecd=True):
+        if link.period == 100:  # some 50 training steps in
+            link.connect_dsp(False)
+        return step(link, poll_ecd)
+
+    monkeypatch.setattr(Link, "step", unplugging)
+    clean = [arg for arg in CAN if not arg.startswith("--faults")]
+    with pytest.raises(SystemExit) as exit_:
+        train.main([*clean, "--ecd", "stall_timeout_s=1", "--out", str(run_dir)])
+    assert exit_.value.code == STOPPED_STATUS
+    (line,) = capsys.readouterr().err.splitlines()  # one line, no traceback
+    assert line.startswith(
+        "python -m twin.train: error: the CAN link stalled: no training step for 1.0 s; "
+        "no DSP heartbeat for 1."
+    )
+    saved = re.search(r"Stopped at step (\d+) of 120, its state saved in (\S+): ", line)
+    assert line.endswith(f"--resume {run_dir} continues")
+    checkpoint = Path(saved[2])
+    assert checkpoint == last_checkpoint(run_dir) == run_dir / "checkpoints" / "step-0000073"
+    assert load_state(checkpoint / "trainer.safetensors")["trainer"]["step"] == int(saved[1])
+    assert (run_dir / "train.rrd").is_file() and (run_dir / "metrics.jsonl").is_file()
+    assert bus_frames(run_dir / "bus-2.blf")  # the bus log up to the stop, complete
+    monkeypatch.undo()  # the DSP is back
+    train.main(["--resume", str(run_dir), "--no-progress"])
+    (minute,) = [json.loads(t) for t in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert minute["steps"] == 120 and minute["bus"]["actor_version"] > 0
+    assert (run_dir / "actor.safetensors").is_file()
+    assert capsys.readouterr().err == ""

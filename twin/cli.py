@@ -1,5 +1,7 @@
 """How every command-line tool meets a user's mistake: one line ``prog: error: …`` on stderr and
-exit status 2, as argparse answers a bad option; never a traceback.
+exit status 2, as argparse answers a bad option; never a traceback. A run stopped by what
+is outside the program and the command (:class:`RunStopped`: the CAN link stalled) ends
+alike, one line, with exit status 3 (``STOPPED_STATUS``): its state is saved, it resumes.
 
 A user's mistake is an :class:`InputError` (something the user handed over is wrong: a file
 missing, unreadable, malformed, truncated or foreign, an unknown name, a folder that is not a
@@ -25,17 +27,26 @@ class InputError(ValueError):
     A ``ValueError``, so that code calling the library catches it as one."""
 
 
+class RunStopped(RuntimeError):
+    """A run that cannot go on for a reason outside the program and the user's command (a
+    stalled CAN link); the message is the diagnosis. The trainer saves the run's state first,
+    so that ``--resume`` continues it once the cause is gone."""
+
+
 USER_ERRORS = (InputError, CheckpointError, OSError)
+STOPPED_STATUS = 3  # exit status of a RunStopped (2 is a user's mistake)
 
 
 @contextlib.contextmanager
 def user_errors_reported(parser: argparse.ArgumentParser) -> Iterator[None]:
-    """Run a tool's body; a user's mistake ends it as ``parser.prog: error: …``, status 2 (on
-    one line: a message quoting a library's several lines is folded)."""
+    """Run a tool's body; a user's mistake ends it as ``parser.prog: error: …``, status 2, a
+    stopped run likewise with status 3 (on one line: a message quoting a library's several
+    lines is folded)."""
     try:
         yield
-    except USER_ERRORS as error:
-        parser.exit(2, f"{parser.prog}: error: {' '.join(str(error).split())}\n")
+    except (*USER_ERRORS, RunStopped) as error:
+        status = STOPPED_STATUS if isinstance(error, RunStopped) else 2
+        parser.exit(status, f"{parser.prog}: error: {' '.join(str(error).split())}\n")
 
 
 def number(

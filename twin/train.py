@@ -30,7 +30,7 @@ from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 from twin.can.faults import Faults
 from twin.can.link import CanSource, LinkConfig
-from twin.cli import InputError, user_errors_reported
+from twin.cli import STOPPED_STATUS, InputError, user_errors_reported
 from twin.config import ControlConfig
 from twin.files import timestamped_output
 from twin.trainer import (
@@ -50,12 +50,20 @@ AGENT_SET_BY = {
     "dt_s": "the control period (ControlConfig.dt_s)",
 }
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
+EPILOG = f"""exit status:
+  0  the run is done
+  2  a mistake in the command or in a file it names (one line "error: ...")
+  {STOPPED_STATUS}  the run stopped from outside: with --link can, the link stalled (no training
+     step for --ecd stall_timeout_s, 60 s by default: the DSP silent, no actor accepted, the
+     frames unusable). One line "error: ..." says what the learner saw; the run's state is
+     saved, and --resume RUN_DIR continues it once the link is back."""
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m twin.train",
         description=__doc__,
+        epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     defaults = TrainConfig()

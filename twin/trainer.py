@@ -32,7 +32,7 @@ import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin import training_log
-from twin.cli import InputError
+from twin.cli import InputError, RunStopped
 from twin.config import ControlConfig
 from twin.files import write_text_atomically, written_atomically
 from twin.snapshot import get_env_state, load_state, save_state, set_env_state
@@ -100,10 +100,14 @@ class StepSource(abc.ABC):
         if agent.config.gamma != control.gamma:
             raise ValueError("the agent's γ and the reward's γ must be the same number")
         self.config, self.agent, self.control = config, agent, control
+        #: Where a source that waits (for a link) says for what; "" when it waits no more.
+        #: The trainer shows it on its progress bar.
+        self.show_wait: typing.Callable[[str], None] = lambda text: None
 
     @abc.abstractmethod
     def step(self, k: int) -> Step:
-        """Training step k: the agent acts with noise, the transition is stored, one update."""
+        """Training step k: the agent acts with noise, the transition is stored, one update;
+        RunStopped (twin.cli) if the source cannot go on (the trainer then saves the run)."""
 
     @abc.abstractmethod
     def minute_figures(self) -> dict:
@@ -217,21 +221,27 @@ class Trainer:
         out.mkdir(parents=True, exist_ok=True)
         self._write_config(out)
         bar = tqdm(total=steps, initial=self.step, unit="step", disable=not progress, smoothing=0.1)
+        self.source.show_wait = bar.set_description_str
         with self.source.running(out):
             minute_started = time.perf_counter()
-            while self.step < steps:
-                self.advance()
-                bar.update()
-                if self.step % self.steps_per_minute == 0 or self.step == steps:
-                    now = time.perf_counter()
-                    self.close_minute(now - minute_started)
-                    minute_started = now
-                    bar.set_postfix_str(training_log.progress_text(self.minutes[-1]), refresh=False)
-                if self.step % every_eval == 0 or self.step == steps:
-                    self.evaluate()
-                if self.step % every_checkpoint == 0 and self.step < steps:
-                    self.save_checkpoint(out)
-                    training_log.write_outputs(out, self)
+            try:
+                while self.step < steps:
+                    self.advance()
+                    bar.update()
+                    if self.step % self.steps_per_minute == 0 or self.step == steps:
+                        now = time.perf_counter()
+                        self.close_minute(now - minute_started)
+                        minute_started = now
+                        text = training_log.progress_text(self.minutes[-1])
+                        bar.set_postfix_str(text, refresh=False)
+                    if self.step % every_eval == 0 or self.step == steps:
+                        self.evaluate()
+                    if self.step % every_checkpoint == 0 and self.step < steps:
+                        self.save_checkpoint(out)
+                        training_log.write_outputs(out, self)
+            except RunStopped as stop:
+                bar.close()
+                raise self._saved_on(stop, out) from None
             bar.close()
             if not self.finished:  # else resumed after its end: only the outputs again
                 self.source.finish()
@@ -240,6 +250,16 @@ class Trainer:
         training_log.write_outputs(out, self)
         self.agent.save_actor(out / "actor.safetensors")
         self.agent.save_agent(out / "agent.safetensors")
+
+    def _saved_on(self, stop: RunStopped, out: Path) -> RunStopped:
+        """The run's state and outputs so far saved, at the step the source stopped in: the
+        stop's diagnosis, and where the run is saved and how it goes on."""
+        self.save_checkpoint(out)
+        training_log.write_outputs(out, self)
+        return RunStopped(
+            f"{stop}. Stopped at step {self.step} of {self.steps}, its state saved in "
+            f"{out / 'checkpoints' / _checkpoint_name(self.step)}: --resume {out} continues"
+        )
 
     def extra_series(self) -> Iterable[tuple[str, np.ndarray, np.ndarray]]:
         """The source's series for train.rrd (training_log.write_outputs)."""
@@ -310,7 +330,7 @@ class Trainer:
         }
         checkpoints = out / "checkpoints"
         checkpoints.mkdir(parents=True, exist_ok=True)
-        with written_atomically(checkpoints / f"step-{self.step:07d}") as partial:
+        with written_atomically(checkpoints / _checkpoint_name(self.step)) as partial:
             partial.mkdir()
             self.agent.save_training_state(partial / "agent.safetensors")
             save_state(partial / "trainer.safetensors", state)
@@ -352,6 +372,10 @@ class Trainer:
             **self.source.config_sections(),
         }
         write_text_atomically(out / "config.json", json.dumps(sections, indent=2))
+
+
+def _checkpoint_name(step: int) -> str:
+    return f"step-{step:07d}"
 
 
 def last_checkpoint(out: Path) -> Path:

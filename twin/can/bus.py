@@ -205,17 +205,22 @@ class SimulatedBus:
 
 class NodeBus(can.BusABC):
     """A node's python-can bus on a ``SimulatedBus``: ``send`` queues the frame for arbitration;
-    what the bus delivers arrives through the node's own python-can virtual bus."""
+    what the bus delivers arrives through the node's own python-can virtual bus.
+
+    ``connected`` False takes the node off the bus (its cable pulled): what it sends is lost
+    and what the others send does not reach it, until it is True again."""
 
     def __init__(self, medium: SimulatedBus):
         self._medium = medium
+        self.connected = True
         #: The node's own python-can virtual bus: what it sends reaches the other nodes.
         self.wire = can.Bus(interface="virtual", channel=medium.channel, preserve_timestamps=True)
         super().__init__(channel=medium.channel)
         self.channel_info = f"simulated {medium.bitrate_bps} bit/s CAN on {medium.channel}"
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._medium.enqueue(msg, self)
+        if self.connected:
+            self._medium.enqueue(msg, self)
 
     def delivered(self) -> list[can.Message]:
         """The frames delivered to this node that it has not received yet (its virtual bus's
@@ -230,7 +235,9 @@ class NodeBus(can.BusABC):
             self.wire.queue.put(frame)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        return self.wire.recv(timeout), False
+        while (frame := self.wire.recv(timeout)) is not None and not self.connected:
+            pass  # delivered while off the bus: never reached the node
+        return frame, False
 
     def shutdown(self) -> None:
         super().shutdown()

@@ -46,6 +46,7 @@ from agents.dense import param_count
 from agents.noise import OUNoise
 from agents.policy import NumpyActor
 from twin.can import protocol
+from twin.can.events import EventLog
 from twin.can.protocol import STEP_MODULO, FrameError, Mode
 from twin.can.weights import WeightReceiver, WeightSet, WeightSetError
 from twin.config import ControlConfig
@@ -137,6 +138,7 @@ class DSP:
         self._heartbeat = protocol.Cycle("DspHeartbeat")
         self._heartbeat_counter = 0
         self._max_compute_s = 0.0  # since the last heartbeat
+        self.events = EventLog(log, "DSP")  # rejected frames and sets, once a minute
         self._plant_s = 0.0  # time in the twin during the current tick
 
     @property
@@ -197,6 +199,7 @@ class DSP:
             "heartbeat": self._heartbeat.get_state(),
             "heartbeat_counter": self._heartbeat_counter,
             "max_compute_s": self._max_compute_s,
+            "events": self.events.get_state(),
         }
 
     def set_state(self, state: dict) -> None:
@@ -222,6 +225,7 @@ class DSP:
         self._heartbeat.set_state(state["heartbeat"])
         self._heartbeat_counter = state["heartbeat_counter"]
         self._max_compute_s = state["max_compute_s"]
+        self.events.set_state(state["events"])
 
     def _plant(self, run):
         """``run()`` (the twin), its time kept out of the step's compute time."""
@@ -236,10 +240,11 @@ class DSP:
                 self._handle(*protocol.decode(frame), now_s)
             except FrameError as error:
                 self.counters["rejected_frames"] += 1
-                log.debug("DSP: %s", error)
+                self.events.note("rejected_frame", f"frame dropped: {error}", now_s)
             except WeightSetError as error:
                 self.counters["rejected_sets"] += 1
-                log.warning("DSP keeps actor v%d: %s", self.active_version, error)
+                message = f"keeps actor v{self.active_version}: {error}"
+                self.events.note("rejected_set", message, now_s)
 
     def _handle(self, name: str, signals: dict, now_s: float) -> None:
         accepted: WeightSet | None = None

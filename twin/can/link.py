@@ -47,7 +47,7 @@ import rerun.blueprint as rrb
 
 from agents.ddpg import DDPG
 from twin import training_log
-from twin.can.bus import SimulatedBus
+from twin.can.bus import NodeBus, SimulatedBus
 from twin.can.dsp import DSP, DSPConfig, Tick
 from twin.can.ecd import ECD, ECDConfig
 from twin.can.faults import Faults, FaultyBus
@@ -57,8 +57,18 @@ from twin.config import ControlConfig
 from twin.trainer import Step, StepSource, TrainConfig, training_env
 
 #: Per-tick series of train.rrd under /can.
-TICK_SERIES = ("dsp/actor_version", "dsp/compute_us", "dsp/mode", "faults/dropped", "ecd/lost")
-_STALL_S = 60.0  # simulated time without a training step that counts as a broken link
+TICK_SERIES = (
+    "dsp/actor_version",
+    "dsp/compute_us",
+    "dsp/mode",
+    "faults/dropped",
+    "ecd/lost",
+    "dsp/rejected_frames",
+    "ecd/rejected_frames",
+    "weights/bad_blocks",
+    "weights/out_of_range",
+    "weights/blocks_resent",
+)
 _RESTARTS = ("hard_limit_hits", "bring_downs")  # the DSP's counters of the twin's restarts
 
 
@@ -101,7 +111,8 @@ class Link:
     ):
         self.config, self.control = config, control
         self.bus = SimulatedBus(config.ecd.bitrate_bps, epoch_s=epoch_s)
-        self.node_buses = [self._node_bus(offset) for offset in (0, 1)]
+        self.nodes = [self.bus.attach() for _ in range(2)]  # the DSP's and the ECD's
+        self.node_buses = [self._node_bus(node, offset) for offset, node in enumerate(self.nodes)]
         self.dsp = DSP(self.node_buses[0], env, agent.config, control, config.dsp)
         self.ecd = ECD(self.node_buses[1], agent, control, config.ecd)
         self.period = 0
@@ -133,6 +144,11 @@ class Link:
         config = dataclasses.replace(old.config, boot=(old.config.boot + 1) % BOOT_MODULO)
         self.dsp = DSP(bus, old.env, old.actor_config, self.control, config)
 
+    def connect_dsp(self, connected: bool) -> None:
+        """Take the DSP off the bus (False: its cable pulled; it runs on, unheard and deaf)
+        or put it back."""
+        self.nodes[0].connected = connected
+
     def dropped_frames(self) -> int:
         return sum(bus.counts["drop"] for bus in self.node_buses if isinstance(bus, FaultyBus))
 
@@ -163,8 +179,7 @@ class Link:
         if self._wall_start_s is not None:  # paced from here on
             self._wall_start_s = time.monotonic() - self.now_s
 
-    def _node_bus(self, offset: int) -> can.BusABC:
-        bus = self.bus.attach()
+    def _node_bus(self, bus: NodeBus, offset: int) -> can.BusABC:
         faults = self.config.faults
         if not faults.any:
             return bus
@@ -263,16 +278,18 @@ class CanSource(StepSource):
         return (rrb.Vertical(*views, name="CAN bus"),)
 
     def step(self, k: int) -> Step:
-        """Control periods until one in train mode; that one is the training step."""
+        """Control periods until one in train mode; that one is the training step. While it
+        waits, once a simulated second, ``show_wait`` says for what; a link on which the ECD
+        learns nothing for its stall timeout raises ``LinkStalled`` (twin.can.ecd)."""
         link = self.link
-        give_up_s = link.now_s + _STALL_S
+        per_s = round(1 / self.control.dt_s)
+        waited = 0
         while (tick := self._tick()).mode is not Mode.TRAIN:
-            if link.now_s > give_up_s:
-                raise RuntimeError(
-                    f"no training step for {_STALL_S} s of simulated time: the DSP runs actor "
-                    f"v{link.dsp.active_version} in mode {tick.mode.name}, "
-                    f"ECD heartbeat lost: {link.dsp.heartbeat_lost}"
-                )
+            waited += 1
+            if waited % per_s == 0:
+                self.show_wait(f"waiting for the DSP: {link.ecd.status(link.now_s)}")
+        if waited >= per_s:
+            self.show_wait("")
         if self.train_start_s is None:
             self.train_start_s = self.ticks["t_s"][-1]
         time_step = tick.time_step
@@ -316,16 +333,23 @@ class CanSource(StepSource):
         link = self.link
         t_s = link.now_s
         tick = link.step()
+        dsp, ecd = link.dsp, link.ecd
         row = (
             t_s,
-            link.dsp.active_version,
+            dsp.active_version,
             tick.compute_s * 1e6,
             int(tick.mode),
             link.dropped_frames(),
-            link.ecd.assembler.counts["incomplete"],
+            ecd.assembler.counts["incomplete"],
+            dsp.counters["rejected_frames"],
+            ecd.counters["rejected_frames"],
+            dsp.receiver.counts["bad_blocks"],
+            dsp.receiver.counts["out_of_range"],
+            ecd.sender.counts["blocks_resent"],
         )
         for name, value in zip(self.ticks, row, strict=True):
             self.ticks[name].append(value)
+        ecd.check_link(link.now_s)
         return tick
 
     def _minute_bus_figures(self) -> dict:
@@ -345,6 +369,7 @@ class CanSource(StepSource):
             "lost_transitions": link.ecd.assembler.counts["incomplete"],
             "dsp": {k: v for k, v in link.dsp.counters.items() if k not in _RESTARTS},
             "ecd": dict(link.ecd.counters),
+            "weights": link.dsp.receiver.counts | link.ecd.sender.counts,
         }
         self._minute_start = {
             "tick": len(self.ticks["t_s"]),
