@@ -3,13 +3,15 @@
     python -m twin.can.bench [--seconds 60] [--model long_rod]
 
 Runs the DSP emulator and the ECD (training as in ``--link can``) for the given simulated
-time in three settings: float16 sets every second (the default: back to back), float32
-sets every 2 s (back to back), and one float32 set only (the bus idle after it). Prints the bus load
+time in six settings: float16 sets every second (the default: back to back), the same with
+0.1 % and 1 % of the frames corrupted and with 5 % dropped (``--faults``), float32 sets every
+2 s (back to back), and one float32 set only (the bus idle after it). Prints the bus load
 (overall, lowest and highest second), each transfer's duration (WeightsBegin at the DSP to
-the switch), the longest queueing of a step frame, and the DSP's compute time per step
-(mean, 99th percentile, max) against the 20 ms budget, apart for steps during a transfer and
-without. The DSP's times are wall times on this machine, including any time other processes
-took from it.
+the switch), the delivery delay of each set (the ECD starting it to the DSP switching to it),
+the blocks sent again, the longest queueing of a step frame, and the DSP's compute time per
+step (mean, 99th percentile, max) against the 20 ms budget, apart for steps during a
+transfer and without. The DSP's times are wall times on this machine, including any time
+other processes took from it.
 """
 
 from __future__ import annotations
@@ -23,22 +25,34 @@ import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin.can.ecd import ECDConfig
+from twin.can.faults import Faults
 from twin.can.link import Link, LinkConfig
 from twin.cli import InputError, positive, user_errors_reported
 from twin.config import ControlConfig
 
 SETTINGS = {
-    "float16 every 1 s (default)": ECDConfig(),
-    "float32 every 2 s": ECDConfig(float16=False, weight_period_s=2.0),
-    "one float32 set": ECDConfig(float16=False, weight_period_s=math.inf),
+    "float16 every 1 s (default)": LinkConfig(),
+    "float16 every 1 s, corrupt=0.001": LinkConfig(faults=Faults(corrupt=0.001)),
+    "float16 every 1 s, corrupt=0.01": LinkConfig(faults=Faults(corrupt=0.01)),
+    "float16 every 1 s, drop=0.05": LinkConfig(faults=Faults(drop=0.05)),
+    "float32 every 2 s": LinkConfig(ecd=ECDConfig(float16=False, weight_period_s=2.0)),
+    "one float32 set": LinkConfig(ecd=ECDConfig(float16=False, weight_period_s=math.inf)),
 }
 
 
-def measure(model: str, seconds: float, ecd: ECDConfig) -> dict:
+def measure(model: str, seconds: float, config: LinkConfig) -> dict:
     control = ControlConfig()
     env = twin.make_env(model, seed=0, config=control, time_limit_s=float("inf"))
     agent = DDPG(DDPGConfig(seed=0))
-    link = Link(env, agent, control, LinkConfig(ecd=ecd))
+    link = Link(env, agent, control, config)
+    started_s = {}  # version -> when the ECD started sending it
+    start = link.ecd.sender.start
+
+    def noting_start(version, params, fmt, now_s):
+        started_s[version] = now_s
+        start(version, params, fmt, now_s)
+
+    link.ecd.sender.start = noting_start
     compute_s, transferring = [], []
     for _ in range(round(seconds / control.dt_s)):
         transferring.append(link.ecd.sender.transfer is not None)
@@ -48,6 +62,7 @@ def measure(model: str, seconds: float, ecd: ECDConfig) -> dict:
     stats = link.bus.stats
     loads = np.array(stats.window_loads()[:-1])  # whole seconds only
     durations = [switched - begun for _, begun, switched in link.dsp.accepted]
+    delays = [switched - started_s[version] for version, _, switched in link.dsp.accepted]
     if not (len(loads) and durations):
         raise InputError(
             f"{seconds:g} s are too short to measure: the figures need a whole second of bus "
@@ -59,6 +74,9 @@ def measure(model: str, seconds: float, ecd: ECDConfig) -> dict:
         "load_transfer": float(loads.max()),
         "transfers": len(durations),
         "transfer_s": (float(np.min(durations)), float(np.max(durations))),
+        "delivery_s": f"mean {np.mean(delays):.3f}, max {np.max(delays):.3f}",
+        "weights": link.dsp.receiver.counts | link.ecd.sender.counts,
+        "rejected_sets": link.dsp.counters["rejected_sets"],
         "compute_us": {
             name: _summary(compute_s[mask])
             for name, mask in (
@@ -87,8 +105,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     with user_errors_reported(parser):
-        for name, ecd in SETTINGS.items():
-            result = measure(args.model, args.seconds, ecd)
+        for name, config in SETTINGS.items():
+            result = measure(args.model, args.seconds, config)
             print(f"{name}:")
             for name, value in result.items():
                 print(f"  {name}: {value}")

@@ -325,7 +325,9 @@ class WeightReceiver:
                 self._restarts.append(version)
             return None
         pending.crc32 = crc32
-        self._next_nack_s = 0.0  # ask for what is missing at once
+        # Ask for what is missing at once: a commit follows the blocks sent before it, those
+        # sent again after a NACK too, so whatever is still missing is lost.
+        self._next_nack_s = 0.0
         return self._complete(pending)
 
     def nacks(self, now_s: float) -> list[dict[str, int]]:
