@@ -23,8 +23,10 @@ from twin.can.dsp import DSP, DSPConfig
 from twin.can.ecd import ECD, ECDConfig, LinkStalled
 from twin.can.events import EventLog
 from twin.can.faults import Faults
-from twin.can.link import Link, LinkConfig
+from twin.can.link import CanSource, Link, LinkConfig
 from twin.can.protocol import Format, Mode
+from twin.config import ControlConfig
+from twin.trainer import TrainConfig
 
 SMALL = DDPGConfig(
     actor_hidden=(16, 16), critic_hidden=(32, 32), batch_size=16, memory_size=4000, seed=1
@@ -144,7 +146,7 @@ def test_training_sets_go_as_float16_and_the_final_one_as_float32(harness):
     assert len(h.formats) >= 2 and set(h.formats.values()) == {Format.FLOAT16}
     ecd = h.link.ecd
     ecd.finish()
-    for _ in range(25):  # a float32 set takes 1.78 s
+    for _ in range(25):  # a float32 set takes 1.89 s
         if ecd.deployed:
             break
         h.run(0.2)
@@ -155,7 +157,7 @@ def test_training_sets_go_as_float16_and_the_final_one_as_float32(harness):
 
 def test_the_final_set_is_the_last_one_sent_even_if_it_outlasts_the_weight_period(harness):
     # A float32 set of the small actor takes three control periods: longer than 40 ms (as the
-    # full actor's 1.78 s are longer than the default period of 1 s).
+    # full actor's 1.89 s are longer than the default period of 1 s).
     h = harness(config=LinkConfig(dsp=FAST.dsp, ecd=ECDConfig(weight_period_s=0.04)))
     h.run(1.0)
     ecd = h.link.ecd
@@ -352,3 +354,20 @@ def test_repeated_events_are_logged_once_a_minute_with_their_count(caplog):
         "DSP: frame dropped at 0.0",
         "DSP: frame dropped at 60.0 (120 times rejected_frame in the last 60 s)",
     ]
+
+
+def test_the_can_source_says_what_it_waits_for_and_stops_when_the_link_stalls():
+    config = TrainConfig(model="short_rod", minutes=1.0, bring_down_after_upright_s=0.0)
+    link = dataclasses.replace(FAST, ecd=dataclasses.replace(FAST.ecd, stall_timeout_s=2.0))
+    source = CanSource(config, DDPG(SMALL), ControlConfig(), link)
+    waits = []
+    source.show_wait = waits.append
+    for k in range(40):
+        source.step(k)
+    assert waits == []  # the first actor came within a second
+    source.link.connect_dsp(False)
+    with pytest.raises(LinkStalled, match="no training step for 2.0 s; no DSP heartbeat for"):
+        for k in range(40, 200):
+            source.step(k)
+    assert waits and all(w.startswith("waiting for the DSP: no DSP heartbeat for") for w in waits)
+    source.link.close()

@@ -323,8 +323,12 @@ def test_a_can_run_whose_dsp_leaves_the_bus_stops_cleanly_and_resumes(
     assert (run_dir / "train.rrd").is_file() and (run_dir / "metrics.jsonl").is_file()
     assert bus_frames(run_dir / "bus-2.blf")  # the bus log up to the stop, complete
     monkeypatch.undo()  # the DSP is back
-    train.main(["--resume", str(run_dir), "--no-progress"])
+    again = tmp_path / "again"
+    shutil.copytree(run_dir, again)
+    for run in (run_dir, again):
+        train.main(["--resume", str(run), "--no-progress"])
     (minute,) = [json.loads(t) for t in (run_dir / "metrics.jsonl").read_text().splitlines()]
     assert minute["steps"] == 120 and minute["bus"]["actor_version"] > 0
-    assert (run_dir / "actor.safetensors").is_file()
+    assert_same_agent(again, run_dir)  # the saved state continues deterministically
+    assert deterministic(again) == deterministic(run_dir)
     assert capsys.readouterr().err == ""
