@@ -214,35 +214,21 @@ class Trainer:
         self._updates = 0
 
     def run(self, out: Path, progress: bool = True) -> None:
-        """Train to the end (from where a restored trainer stands), writing into ``out``."""
-        c, dt_s, steps = self.config, self.control.dt_s, self.steps
-        every_eval = steps_in(c.eval_every_minutes, dt_s)
-        every_checkpoint = steps_in(c.checkpoint_every_minutes, dt_s)
+        """Train to the end (from where a restored trainer stands), writing into ``out``; a
+        source that stops (RunStopped) leaves a checkpoint at the step it stopped in."""
         out.mkdir(parents=True, exist_ok=True)
         self._write_config(out)
-        bar = tqdm(total=steps, initial=self.step, unit="step", disable=not progress, smoothing=0.1)
+        bar = tqdm(
+            total=self.steps, initial=self.step, unit="step", disable=not progress, smoothing=0.1
+        )
         self.source.show_wait = bar.set_description_str
         with self.source.running(out):
-            minute_started = time.perf_counter()
             try:
-                while self.step < steps:
-                    self.advance()
-                    bar.update()
-                    if self.step % self.steps_per_minute == 0 or self.step == steps:
-                        now = time.perf_counter()
-                        self.close_minute(now - minute_started)
-                        minute_started = now
-                        text = training_log.progress_text(self.minutes[-1])
-                        bar.set_postfix_str(text, refresh=False)
-                    if self.step % every_eval == 0 or self.step == steps:
-                        self.evaluate()
-                    if self.step % every_checkpoint == 0 and self.step < steps:
-                        self.save_checkpoint(out)
-                        training_log.write_outputs(out, self)
+                self._train(out, bar)
             except RunStopped as stop:
-                bar.close()
                 raise self._saved_on(stop, out) from None
-            bar.close()
+            finally:
+                bar.close()
             if not self.finished:  # else resumed after its end: only the outputs again
                 self.source.finish()
                 self.finished = True
@@ -250,6 +236,26 @@ class Trainer:
         training_log.write_outputs(out, self)
         self.agent.save_actor(out / "actor.safetensors")
         self.agent.save_agent(out / "agent.safetensors")
+
+    def _train(self, out: Path, bar: tqdm) -> None:
+        """The steps to the end, with the minutes' metrics, the trials and the checkpoints."""
+        c, dt_s, steps = self.config, self.control.dt_s, self.steps
+        every_eval = steps_in(c.eval_every_minutes, dt_s)
+        every_checkpoint = steps_in(c.checkpoint_every_minutes, dt_s)
+        minute_started = time.perf_counter()
+        while self.step < steps:
+            self.advance()
+            bar.update()
+            if self.step % self.steps_per_minute == 0 or self.step == steps:
+                now = time.perf_counter()
+                self.close_minute(now - minute_started)
+                minute_started = now
+                bar.set_postfix_str(training_log.progress_text(self.minutes[-1]), refresh=False)
+            if self.step % every_eval == 0 or self.step == steps:
+                self.evaluate()
+            if self.step % every_checkpoint == 0 and self.step < steps:
+                self.save_checkpoint(out)
+                training_log.write_outputs(out, self)
 
     def _saved_on(self, stop: RunStopped, out: Path) -> RunStopped:
         """The run's state and outputs so far saved, at the step the source stopped in: the
