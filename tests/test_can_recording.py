@@ -131,4 +131,6 @@ def test_faults_from_the_command_line_lose_frames_and_show_in_the_log(tmp_path):
     assert json.loads((out / "config.json").read_text())["link"]["faults"]["drop"] == 0.05
     (line,) = [json.loads(t) for t in (out / "metrics.jsonl").read_text().splitlines()]
     assert line["bus"]["dropped_frames"] > 0 and line["bus"]["lost_transitions"] > 0
+    assert 0 < line["bus"]["delivery_mean_s"] < 0.5  # the small actor's sets, some NACKed
+    assert line["bus"]["weights"]["blocks_resent"] > 0
     assert read_recording(out / "bus.blf").missing.any()  # the DSP's lost frames

@@ -227,7 +227,7 @@ class CanSource(StepSource):
         self.log = LogParts(self._log_metadata(made_by))
         self.ticks: dict[str, list[float]] = {name: [] for name in ("t_s", *TICK_SERIES)}
         self.train_start_s: float | None = None  # link time of the first training step
-        self._minute_start = {"tick": 0, "busy_s": 0.0, "t_s": 0.0}
+        self._minute_start = {"tick": 0, "busy_s": 0.0, "t_s": 0.0, "transfers": 0}
 
     def config_sections(self) -> dict:
         return {"link": dataclasses.asdict(self.link_config)}
@@ -357,6 +357,7 @@ class CanSource(StepSource):
         compute_us = np.array(self.ticks["dsp/compute_us"][start["tick"] :])
         elapsed_s = link.bus.now_s - start["t_s"]
         durations = _transfer_durations(link.dsp.accepted)
+        delivered = link.ecd.transfers[start["transfers"] :]
         figures = {
             "load": (link.bus.stats.busy_s - start["busy_s"]) / max(elapsed_s, 1e-9),
             "dsp_compute_mean_us": float(compute_us.mean()) if compute_us.size else None,
@@ -364,6 +365,11 @@ class CanSource(StepSource):
             "actor_version": link.dsp.active_version,
             "actor_switches": len(link.dsp.accepted),
             "last_transfer_s": durations[-1] if durations else None,
+            "delivery_mean_s": (
+                float(np.mean([active - began for _, began, active in delivered]))
+                if delivered
+                else None
+            ),
             "dropped_frames": link.dropped_frames(),
             "transitions": link.ecd.assembler.counts["transitions"],
             "lost_transitions": link.ecd.assembler.counts["incomplete"],
@@ -375,6 +381,7 @@ class CanSource(StepSource):
             "tick": len(self.ticks["t_s"]),
             "busy_s": link.bus.stats.busy_s,
             "t_s": link.bus.now_s,
+            "transfers": len(link.ecd.transfers),
         }
         return figures
 
