@@ -5,6 +5,8 @@ consecutive steps; every actor the DSP switches to against a set the ECD sent.
 """
 
 import dataclasses
+import logging
+import re
 import threading
 import time
 
@@ -16,11 +18,15 @@ import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin.can import protocol
+from twin.can.bus import frame_bits
 from twin.can.dsp import DSP, DSPConfig
-from twin.can.ecd import ECD, ECDConfig
+from twin.can.ecd import ECD, ECDConfig, LinkStalled
+from twin.can.events import EventLog
 from twin.can.faults import Faults
-from twin.can.link import Link, LinkConfig
+from twin.can.link import CanSource, Link, LinkConfig
 from twin.can.protocol import Format, Mode
+from twin.config import ControlConfig
+from twin.trainer import TrainConfig
 
 SMALL = DDPGConfig(
     actor_hidden=(16, 16), critic_hidden=(32, 32), batch_size=16, memory_size=4000, seed=1
@@ -140,7 +146,7 @@ def test_training_sets_go_as_float16_and_the_final_one_as_float32(harness):
     assert len(h.formats) >= 2 and set(h.formats.values()) == {Format.FLOAT16}
     ecd = h.link.ecd
     ecd.finish()
-    for _ in range(25):  # a float32 set takes 1.78 s
+    for _ in range(25):  # a float32 set takes 1.89 s
         if ecd.deployed:
             break
         h.run(0.2)
@@ -151,7 +157,7 @@ def test_training_sets_go_as_float16_and_the_final_one_as_float32(harness):
 
 def test_the_final_set_is_the_last_one_sent_even_if_it_outlasts_the_weight_period(harness):
     # A float32 set of the small actor takes three control periods: longer than 40 ms (as the
-    # full actor's 1.78 s are longer than the default period of 1 s).
+    # full actor's 1.89 s are longer than the default period of 1 s).
     h = harness(config=LinkConfig(dsp=FAST.dsp, ecd=ECDConfig(weight_period_s=0.04)))
     h.run(1.0)
     ecd = h.link.ecd
@@ -186,11 +192,15 @@ def test_faults_never_pair_across_a_gap_nor_switch_to_a_partial_actor(harness, f
         assert rejected + link.ecd.counters["rejected_frames"] > 0
 
 
-def test_corrupted_weight_chunks_are_rejected_and_the_last_good_actor_kept(harness):
+def test_corrupted_weight_frames_cost_their_blocks_and_every_set_gets_through(harness):
     config = LinkConfig(dsp=FAST.dsp, ecd=FAST.ecd, faults=Faults(corrupt=0.01, seed=2))
     h = harness(config=config)
     h.run(8.0)
-    assert h.link.dsp.counters["rejected_sets"] > 0 and len(h.switches) >= 2
+    receiver, sender = h.link.dsp.receiver, h.link.ecd.sender
+    assert receiver.counts["bad_blocks"] > 0 and sender.counts["blocks_resent"] > 0
+    assert h.link.dsp.counters["rejected_sets"] == 0  # no set failed as a whole
+    assert [v for _, v in h.switches] == list(range(1, len(h.switches) + 1))
+    assert len(h.switches) >= 12  # every 0.5 s, as on a clean link
 
 
 @pytest.mark.parametrize("on_loss", ["hold", "stop"])
@@ -242,7 +252,9 @@ def test_transfer_times_and_idle_bus_load_of_the_full_actor(harness):
         ((_, begun_s, switched_s),) = h.link.dsp.accepted
         durations[fmt] = switched_s - begun_s
         idle = h.link.bus.stats.window_loads()[2:4]
-    assert 1.6 < durations[Format.FLOAT32] < 1.9
+    # 11,862 chunks, 742 block checks, begin and commit, paced to 90 % of the bitrate
+    paced_s = (11_862 + 742 + 2) * frame_bits(8) / (0.9 * 1e6)
+    assert paced_s - 0.02 < durations[Format.FLOAT32] < paced_s + 0.04  # + the DSP's tick
     assert durations[Format.FLOAT16] == pytest.approx(durations[Format.FLOAT32] / 2, rel=0.05)
     expected = (50 * 5 * 135 + 10 * 135 + 10 * 95 + 5 * 95) / 1e6  # step frames, beats, mode
     assert idle == pytest.approx([expected] * 2, rel=1e-3)
@@ -288,3 +300,74 @@ def test_the_nodes_run_on_plain_python_can_buses_in_two_threads_on_the_wall_cloc
     ecd_bus.shutdown()
     assert dsp.active_version >= 2 and dsp.mode is Mode.TRAIN
     assert ecd.step > 50 and len(ecd.transfers) >= 1  # the DSP reported a set it got
+
+
+def stall(link, seconds):
+    """Run the link until the ECD's check says it stalled (within ``seconds``); its message."""
+    for _ in range(round(seconds / 0.02)):
+        link.step()
+        try:
+            link.ecd.check_link(link.now_s)
+        except LinkStalled as stalled:
+            return str(stalled)
+    raise AssertionError(f"no stall in {seconds} s")
+
+
+def test_a_dsp_off_the_bus_stalls_the_link_and_it_trains_again_when_back(harness):
+    ecd = dataclasses.replace(FAST.ecd, stall_timeout_s=1.0)
+    h = harness(config=dataclasses.replace(FAST, ecd=ecd))
+    h.run(2.0)
+    link = h.link
+    link.connect_dsp(False)
+    unplugged_s = link.now_s
+    message = stall(link, 3.0)
+    assert link.now_s - unplugged_s == pytest.approx(1.0, abs=0.1)  # the last steps learnt
+    assert message.startswith("the CAN link stalled: no training step for 1.0 s; ")
+    heard = re.search(r"; no DSP heartbeat for ([\d.]+) s \(since t = ([\d.]+) s\); ", message)
+    assert unplugged_s - 0.15 < float(heard[2]) < unplugged_s  # heartbeats every 100 ms
+    assert float(heard[1]) == pytest.approx(link.now_s - float(heard[2]), abs=0.06)
+    assert "it last ran actor v" in message and "; 0 frames failed their checks" in message
+    assert link.dsp.heartbeat_lost and link.dsp.mode is Mode.RUN  # holds with its last actor
+    link.connect_dsp(True)
+    steps = link.ecd.step
+    h.run(1.0)
+    assert link.dsp.mode is Mode.TRAIN and link.ecd.step > steps + 30
+    link.ecd.check_link(link.now_s)  # no stall any more
+    h.check_transitions()
+
+
+def test_a_dsp_that_refuses_every_set_stalls_the_link_saying_so(harness):
+    ecd = dataclasses.replace(FAST.ecd, stall_timeout_s=2.0)
+    h = harness(config=dataclasses.replace(FAST, ecd=ecd))
+    h.link.dsp.receiver.n_params += 1  # as if the DSP were built for another actor
+    message = stall(h.link, 3.0)
+    assert "the DSP is in mode STOP; no actor accepted (1 weight sets sent, 1 rejected" in message
+    assert h.link.ecd.status(h.link.now_s) in message
+
+
+def test_repeated_events_are_logged_once_a_minute_with_their_count(caplog):
+    events = EventLog(logging.getLogger("test"), "DSP")
+    with caplog.at_level(logging.WARNING):
+        for t_s in np.arange(0, 100, 0.5):
+            events.note("rejected_frame", f"frame dropped at {t_s}", t_s)
+    assert caplog.messages == [
+        "DSP: frame dropped at 0.0",
+        "DSP: frame dropped at 60.0 (120 times rejected_frame in the last 60 s)",
+    ]
+
+
+def test_the_can_source_says_what_it_waits_for_and_stops_when_the_link_stalls():
+    config = TrainConfig(model="short_rod", minutes=1.0, bring_down_after_upright_s=0.0)
+    link = dataclasses.replace(FAST, ecd=dataclasses.replace(FAST.ecd, stall_timeout_s=2.0))
+    source = CanSource(config, DDPG(SMALL), ControlConfig(), link)
+    waits = []
+    source.show_wait = waits.append
+    for k in range(40):
+        source.step(k)
+    assert waits == []  # the first actor came within a second
+    source.link.connect_dsp(False)
+    with pytest.raises(LinkStalled, match="no training step for 2.0 s; no DSP heartbeat for"):
+        for k in range(40, 200):
+            source.step(k)
+    assert waits and all(w.startswith("waiting for the DSP: no DSP heartbeat for") for w in waits)
+    source.link.close()
