@@ -1,0 +1,73 @@
+"""Uncertainty boxes: seeded draws within the ranges, the named boxes, a fitted box."""
+
+import json
+
+import numpy as np
+import pytest
+
+from twin import boxes, models
+from twin.cli import InputError
+
+
+def test_the_same_seed_draws_the_same_rigs_and_another_seed_others():
+    def rigs(seed):
+        rng = np.random.default_rng(seed)
+        return [boxes.sample(boxes.DEFAULT, "long_rod", rng) for _ in range(3)]
+
+    assert rigs(4) == rigs(4)
+    assert rigs(4) != rigs(5)
+
+
+@pytest.mark.parametrize("name", ["default", "wide"])
+def test_draws_lie_in_the_box_around_the_models_values(name):
+    box = boxes.box(name)
+    nominal = boxes.model_values("short_rod")
+    rng = np.random.default_rng(0)
+    draws = [boxes.draw(box, "short_rod", rng) for _ in range(200)]
+    for r in box.ranges:
+        values = np.array([d[r.parameter] for d in draws])
+        value = nominal[r.parameter]
+        u = (
+            values / value
+            if r.kind == "factor"
+            else values - value
+            if r.kind == "shift"
+            else values
+        )
+        assert np.all((u >= r.low - 1e-12) & (u <= r.high + 1e-12)), r.parameter
+        assert u.max() - u.min() > 0.8 * (r.high - r.low), r.parameter  # spread over it
+        assert r.why, r.parameter
+
+
+def test_a_drawn_time_constant_sets_kv_at_the_models_kp():
+    values = {"servo_time_constant_s": 0.04, "servo_delay_s": 0.01}
+    params = boxes.variant_params("long_rod", values)
+    assert params == {"servo_kv": pytest.approx(320.0), "servo_delay_s": 0.01}
+    servo = models.variant("long_rod", **params).actuator("cart_servo")
+    assert -servo.biasprm[2] / servo.gainprm[0] == pytest.approx(0.04)
+
+
+def test_the_fitted_box_ranges_over_three_sigma_of_identifys_fit(tmp_path):
+    fit = {
+        "values": {"rod_length_m": 0.3, "hinge_damping_nms": 0.001},
+        "sigmas": {"rod_length_m": 0.002, "hinge_damping_nms": 0.001},
+    }
+    (tmp_path / "identify.json").write_text(json.dumps({"fit": fit}))
+    box = boxes.box(f"fitted:{tmp_path}")
+    ranges = {r.parameter: r for r in box.ranges}
+    assert (ranges["rod_length_m"].low, ranges["rod_length_m"].high) == pytest.approx(
+        (0.294, 0.306)
+    )
+    assert ranges["hinge_damping_nms"].low == 0.0  # clipped to identify's bound
+    assert ranges["servo_delay_s"] == boxes.DEFAULT.ranges[7]  # not fitted: the default's
+    assert box.parameters == boxes.DEFAULT.parameters
+
+
+def test_an_unknown_box_or_a_foreign_report_is_a_clear_error(tmp_path):
+    with pytest.raises(InputError, match="unknown box 'narrow'; known: default, wide"):
+        boxes.box("narrow")
+    (tmp_path / "identify.json").write_text('{"model": "long_rod"}')
+    with pytest.raises(InputError, match="is not a twin.identify report"):
+        boxes.box(f"fitted:{tmp_path / 'identify.json'}")
+    with pytest.raises(FileNotFoundError):
+        boxes.box(f"fitted:{tmp_path / 'gone.json'}")
