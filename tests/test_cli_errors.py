@@ -157,8 +157,21 @@ RECORDING_CASES = [
         "chirp_s must be >= 0",
     ),
 ]
+ROBUSTNESS = ["--policy", "energy_lqr", "--rigs", "1", "--seconds", "0.1", "--out", "{tmp}/out"]
 ROLLOUT = ["--policy", "long_rod", "--seconds", "0.1", "--out", "{tmp}/out"]
 EVALUATION_CASES = [
+    ("eval.robustness", [*ROBUSTNESS, "--rigs", "0"], "argument --rigs: must be an int > 0"),
+    ("eval.robustness", [*ROBUSTNESS, "--workers", "0"], "argument --workers: must be"),
+    ("eval.robustness", [*ROBUSTNESS, "--box", "narrow"], "unknown box 'narrow'; known:"),
+    ("eval.robustness", [*ROBUSTNESS, "--box", "fitted:{tmp}/gone.json"], "gone.json"),
+    (
+        "eval.robustness",
+        [*ROBUSTNESS, "--box", "fitted:{tmp}/notes.txt"],
+        "is not a twin.identify report",
+        text_file,
+    ),
+    ("eval.robustness", [*ROBUSTNESS, "--policy", "nobody"], "unknown policy 'nobody'"),
+    ("eval.robustness", [*ROBUSTNESS, "--model", "middle_rod"], "unknown model 'middle_rod'"),
     ("eval.screenshots", ["{tmp}/gone.rrd"], "no such recording: {tmp}/gone.rrd"),
     ("eval.screenshots", ["{tmp}/gone.rrd", "--wait-s", "0"], "argument --wait-s: must be"),
     ("eval.rollout", ["--policy", "long_rod", "--seconds", "x"], "--seconds"),

@@ -1,0 +1,28 @@
+"""eval.robustness: seeded rigs give the same table; a rig far outside the box fails."""
+
+import json
+
+from eval import robustness
+
+
+def test_the_same_seed_gives_the_same_rigs_and_table(tmp_path):
+    def run(name, seed):
+        out = tmp_path / name
+        argv = ["--policy", "energy_lqr", "--model", "short_rod", "--rigs", "3", "--seed"]
+        robustness.main([*argv, str(seed), "--seconds", "2", "--out", str(out), "--no-progress"])
+        assert (out / "robustness.png").is_file()
+        return json.loads((out / "robustness.json").read_text())
+
+    first, again, other = run("a", 1), run("b", 1), run("c", 2)
+    assert first["rigs"] == again["rigs"] and first["table"] == again["table"]
+    assert len(first["rigs"]) == 3 and first["rigs"] != other["rigs"]
+    assert set(first["rigs"][0]["values"]) == {r["parameter"] for r in first["box"]["ranges"]}
+
+
+def test_a_rig_far_outside_the_box_shows_up_as_not_held():
+    nominal, late = {}, {"servo_delay_s": 0.3}
+    metrics = robustness.evaluate("energy_lqr", "long_rod", [nominal, late], seconds=14, workers=2)
+    assert [m["held"] for m in metrics] == [True, False]
+    table = robustness.summary_table(metrics)
+    assert table["held"] == 1 and table["held_share"] == 0.5
+    assert table["swing_up_time_s"]["median"] == metrics[0]["swing_up_time_s"]
