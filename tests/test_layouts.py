@@ -152,6 +152,7 @@ def outputs(tmp_path_factory):
     root = tmp_path_factory.mktemp("layouts")
     train.main([*TRAIN, "--out", str(root / "run")])
     train.main([*TRAIN, *CAN, "--out", str(root / "can")])
+    train.main([*TRAIN, "--randomize", "default", "--out", str(root / "randomized")])
     actor = root / "actor.safetensors"
     DDPG(DDPGConfig(seed=1, actor_hidden=(16, 16))).save_actor(actor)
     rollout.main(
@@ -170,13 +171,14 @@ def outputs(tmp_path_factory):
     return {
         "train": (root / "run/train.rrd", "sim_time", False, "per minute", per_minute),
         "can": (root / "can/train.rrd", "sim_time", False, "per minute", per_minute),
+        "randomized": (root / "randomized/train.rrd", "sim_time", False, "per minute", per_minute),
         "trials": (root / "run/trials.rrd", "trial_time", True, "trial at 0.05 min", {}),
         "rollout": (root / "rollout/rollout.rrd", "time", True, None, {}),
         "compare": (root / "compare/compare.rrd", "time", True, "overlaid", {}),
     }
 
 
-KINDS = ("train", "can", "trials", "rollout", "compare")
+KINDS = ("train", "can", "randomized", "trials", "rollout", "compare")
 
 
 @pytest.mark.parametrize("kind", KINDS)

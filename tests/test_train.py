@@ -14,7 +14,7 @@ from rerun.chunk import RrdReader
 from safetensors.numpy import load_file
 
 from agents.config import DDPGConfig
-from twin import overrides, train, training_log
+from twin import boxes, overrides, train, training_log, trial
 from twin.can import protocol
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
@@ -116,6 +116,27 @@ def deterministic(run):
 
 
 def test_resume_continues_bit_identically(run_dir, tmp_path):
+    resumed = resumed_copy(run_dir, tmp_path, "step-0000300")
+    train.main(["--resume", str(resumed), "--no-progress"])
+    assert_same_agent(resumed, run_dir)
+    assert deterministic(resumed) == deterministic(run_dir)
+
+
+def test_a_randomized_run_redraws_the_rig_at_each_restart_and_resumes_bit_identically(
+    tmp_path, monkeypatch
+):
+    monkeypatch.setattr(trial, "UPRIGHT_RAD", 4.0)  # every pose upright: a bring-down each 1 s
+    run_dir = tmp_path / "run"
+    options = ["--randomize", "default", "--bring-down-after", "1"]
+    train.main(["--model", "short_rod", "--seed", "2", "--out", str(run_dir), *SHORT, *options])
+    (line,) = deterministic(run_dir)
+    draws = line["rig_draws"]
+    assert [d["step"] for d in draws] == list(range(0, 301, 50)) and line["bring_downs"] == 6
+    lengths = [d["rod_length_m"] for d in draws]
+    assert len(set(lengths)) == len(draws)
+    assert all(0.95 * 0.135 <= length <= 1.05 * 0.135 for length in lengths)
+    samples = logged_samples(run_dir / "train.rrd")
+    assert all(samples[f"/rig/{name}"] == len(draws) for name in boxes.DEFAULT.parameters)
     resumed = resumed_copy(run_dir, tmp_path, "step-0000300")
     train.main(["--resume", str(resumed), "--no-progress"])
     assert_same_agent(resumed, run_dir)

@@ -103,6 +103,13 @@ BOX_PARAMETERS = (
 )
 
 
+#: The unit of each box parameter.
+UNITS = {name: p.unit for name, p in PARAMETERS.items()} | {
+    "bob_mass_kg": "kg",
+    "cart_mass_kg": "kg",
+}
+
+
 def model_values(model: str | Path) -> dict[str, float]:
     """The box parameters' values in ``model``: identify's, and the bob's and cart's masses."""
     model_spec = models.spec(model)

@@ -25,7 +25,7 @@ from pathlib import Path
 import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
-from twin import overrides
+from twin import boxes, overrides
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 from twin.can.faults import Faults
@@ -108,6 +108,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=defaults.bring_down_after_upright_s,
         help="reset to hanging rest after the pole was upright this long [s]; 0: never",
     )
+    parser.add_argument(
+        "--randomize",
+        metavar="BOX",
+        help="domain randomisation: draw the rig from BOX (twin.boxes: default, wide, "
+        "fitted:REPORT) at the start and anew at every bring-down and hard-limit reset, "
+        "seeded by --seed; the draws go into metrics.jsonl and train.rrd (/rig); the "
+        "noise-free trials stay on --model itself. Not with --link can",
+    )
     overrides.add_option(parser, "--agent", DDPGConfig, AGENT_SET_BY, "actor_output_bound=none")
     parser.add_argument(
         "--link",
@@ -136,6 +144,8 @@ def configs(parser: argparse.ArgumentParser, args: argparse.Namespace, control: 
             parser.error(f"--{name} needs --link can")
     if args.realtime and args.link != "can":
         parser.error("--realtime needs --link can")
+    if args.randomize and args.link == "can":
+        parser.error("--randomize needs --link direct: the DSP emulator's twin is not redrawn")
     try:
         return _configs(args, control)
     except (ValueError, FileNotFoundError) as error:
@@ -151,8 +161,11 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
         eval_seconds=args.eval_seconds,
         checkpoint_every_minutes=args.checkpoint_every,
         bring_down_after_upright_s=args.bring_down_after,
+        randomize=args.randomize,
     )
     twin.models.load(config.model)
+    if config.randomize:
+        boxes.box(config.randomize)
     agent = DDPGConfig(
         **dict(args.agent),
         total_steps=config.steps(control.dt_s),

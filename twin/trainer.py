@@ -31,7 +31,7 @@ from tqdm import tqdm
 import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
-from twin import training_log
+from twin import boxes, training_log
 from twin.cli import InputError, RunStopped
 from twin.config import ControlConfig
 from twin.files import write_text_atomically, written_atomically
@@ -58,6 +58,9 @@ class TrainConfig:
     eval_seconds: float = 20.0
     checkpoint_every_minutes: float = 5.0
     bring_down_after_upright_s: float = 20.0  # 0: never (the rig's recipe)
+    #: A twin.boxes box: the rig redrawn from it at every restart (domain randomisation);
+    #: None trains on the model itself.
+    randomize: str | None = None
 
     def steps(self, dt_s: float) -> int:
         """The run's training steps at the control period ``dt_s`` (ControlConfig.dt_s)."""
@@ -83,9 +86,18 @@ class Step:
     updates: int
 
 
-def training_env(config: TrainConfig, control: ControlConfig):
-    """The twin a run trains on: continuing (no time limit), seeded with the run's seed."""
-    return twin.make_env(config.model, seed=config.seed, config=control, time_limit_s=float("inf"))
+def training_env(
+    config: TrainConfig, control: ControlConfig, model_params: dict[str, float] | None = None
+):
+    """The twin a run trains on: continuing (no time limit), seeded with the run's seed, the
+    model's parameters changed by ``model_params`` (a drawn rig) if given."""
+    return twin.make_env(
+        config.model,
+        seed=config.seed,
+        config=control,
+        time_limit_s=float("inf"),
+        model_params=model_params,
+    )
 
 
 class StepSource(abc.ABC):
@@ -148,11 +160,20 @@ class StepSource(abc.ABC):
 
 class DirectSource(StepSource):
     """The agent and the twin in one loop: the twin restarts from hanging rest at the hard
-    limit and at the bring-down."""
+    limit and at the bring-down. With ``TrainConfig.randomize`` the rig is drawn from that
+    box (twin.boxes) at the start and redrawn at every restart, seeded by the run's seed: a
+    fresh physics of the drawn variant under the same task, each draw recorded (``draws``)."""
 
     def __init__(self, config: TrainConfig, agent: DDPG, control: ControlConfig):
         super().__init__(config, agent, control)
+        self.box = boxes.box(config.randomize) if config.randomize else None
+        self.rig_rng = np.random.default_rng(config.seed)
+        #: The rigs drawn: the step from which each applies, and its box values.
+        self.draws: list[dict] = []
+        self._draws_reported = 0
         self.env = training_env(config, control)
+        if self.box is not None:
+            self._redraw(0)
         self.observation = self.env.reset().observation
         self.counters: dict[str, int] = {}
         self.restarts = PlantRestarts(
@@ -172,25 +193,72 @@ class DirectSource(StepSource):
             losses, updates = np.array([info["critic_loss"], info["actor_loss"]]), 1
         row = training_log.step_row(observation, float(action[0]), time_step.reward)
         if self.restarts(time_step):
+            if self.box is not None:
+                self._redraw(k + 1)
             observation = self.env.reset().observation
         self.observation = observation
         return Step(row, losses, updates)
 
+    def _redraw(self, k: int) -> None:
+        """A rig from the box, from step ``k`` on."""
+        values = boxes.draw(self.box, self.config.model, self.rig_rng)
+        self.draws.append({"step": k, **values})
+        self._put_on_rig(values)
+
+    def _put_on_rig(self, values: dict[str, float]) -> None:
+        """The twin on the rig ``values``: its physics anew, the task's RNG carried on."""
+        random_state = self.env.task.random.get_state()
+        params = boxes.variant_params(self.config.model, values)
+        self.env = training_env(self.config, self.control, params)
+        self.env.task.random.set_state(random_state)
+
     def minute_figures(self) -> dict:
-        return dict(self.counters)
+        if self.box is None:
+            return dict(self.counters)
+        new_draws = self.draws[self._draws_reported :]
+        self._draws_reported = len(self.draws)
+        return dict(self.counters) | {"rig_draws": new_draws}
 
     def get_state(self) -> dict:
-        return {
+        state = {
             "env": get_env_state(self.env),
             "upright_steps": self.restarts.bring_down.upright_steps,
             "counters": dict(self.counters),
         }
+        if self.box is not None:
+            state["rig"] = {
+                "rng": self.rig_rng.bit_generator.state,
+                "draws": self.draws,
+                "reported": self._draws_reported,
+            }
+        return state
 
     def set_state(self, state: dict) -> None:
+        if self.box is not None:
+            rig = state["rig"]
+            self.rig_rng.bit_generator.state = rig["rng"]
+            self.draws, self._draws_reported = rig["draws"], rig["reported"]
+            last = {k: v for k, v in self.draws[-1].items() if k != "step"}
+            self._put_on_rig(last)
+            self.env.reset()  # the task's state exists from a reset on; restored below
         set_env_state(self.env, state["env"])
         self.observation = self.env.task.get_observation(self.env.physics)
         self.restarts.bring_down.upright_steps = state["upright_steps"]
         self.counters.update(state["counters"])
+
+    def extra_series(self) -> Iterable[tuple[str, np.ndarray, np.ndarray]]:
+        """Each drawn parameter under /rig, on sim_time from the step its rig applies."""
+        if self.box is None:
+            return
+        t_s = np.array([draw["step"] for draw in self.draws]) * self.control.dt_s
+        for name in self.box.parameters:
+            yield f"rig/{name}", t_s, np.array([draw[name] for draw in self.draws])
+
+    def extra_views(self) -> tuple[rrb.Container | rrb.View, ...]:
+        """Tab "rig draws": one view per drawn parameter, the whole run."""
+        if self.box is None:
+            return ()
+        return (training_log.rig_draws_tab(self.box.parameters),)
 
 
 class Trainer:

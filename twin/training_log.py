@@ -22,7 +22,7 @@ import numpy as np
 import rerun.blueprint as rrb
 
 import twin.models
-from twin import layout
+from twin import boxes, layout
 from twin.files import write_text_atomically
 from twin.layout import Quantity
 from twin.recording import recording, send_angle, send_series, send_trial
@@ -179,6 +179,22 @@ def write_trials(path: Path, trials: list[dict], model: mujoco.MjModel) -> None:
         for series_root, entry in zip(roots, trials, strict=True):
             trial: Trial = entry["series"]
             send_trial(stream, series_root, f"{series_root}/rig", "trial_time", trial, model)
+
+
+#: Colours of the drawn rig's parameters (tab "rig draws"), one per parameter.
+_RIG_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189))
+_RIG_COLORS += ((140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34))
+
+
+def rig_draws_tab(parameters: tuple[str, ...]) -> rrb.Grid:
+    """Tab "rig draws" of a domain-randomised run: each drawn parameter (twin.boxes) at
+    /rig/NAME over the whole run, in a view of its own."""
+    quantities = {
+        name: Quantity(name, boxes.UNITS[name], _RIG_COLORS[i % len(_RIG_COLORS)])
+        for i, name in enumerate(parameters)
+    }
+    views = layout.quantity_views("/rig", quantities, layout.whole("sim_time"))
+    return rrb.Grid(*views, grid_columns=3, name="rig draws")
 
 
 def _blueprint(extra_views: tuple[rrb.Container | rrb.View, ...]) -> rrb.Blueprint:
