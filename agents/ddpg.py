@@ -151,11 +151,36 @@ class DDPG:
         """An agent from `save_agent`: its weights, targets equal to them, the rest fresh."""
         ckpt = checkpoint.read(path, (checkpoint.AGENT,))
         agent = cls(ckpt.config, _dtype(ckpt))
-        for name, net in (("actor", agent.actor), ("critic", agent.critic)):
-            net.params.copy_(_joined(ckpt, name, net))
-        agent.target_actor.params.copy_(agent.actor.params)
-        agent.target_critic.params.copy_(agent.critic.params)
+        agent._start_from(ckpt)
         return agent
+
+    def start_from(self, path: str | os.PathLike[str]) -> bool:
+        """Start from the actor, and the critic where saved, of any checkpoint (a prior),
+        targets equal to them; the rest (Adam, memory, noise) stays fresh. True if a critic
+        was loaded. CheckpointError if its networks are not shaped as this agent's."""
+        ckpt = checkpoint.read(
+            path, (checkpoint.ACTOR, checkpoint.AGENT, checkpoint.TRAINING_STATE)
+        )
+        mine, theirs = self.config, ckpt.config
+        for field in ("actor_sizes", "leaky_alpha", "actor_output_bound") + (
+            ("critic_sizes",) if ckpt.kind != checkpoint.ACTOR else ()
+        ):
+            if getattr(mine, field) != getattr(theirs, field):
+                raise checkpoint.CheckpointError(
+                    f"{os.fspath(path)}: its {field} is {getattr(theirs, field)}, this agent's "
+                    f"{getattr(mine, field)}"
+                )
+        return self._start_from(ckpt)
+
+    def _start_from(self, ckpt: checkpoint.Checkpoint) -> bool:
+        with_critic = ckpt.kind != checkpoint.ACTOR
+        pairs = [("actor", self.actor, self.target_actor)]
+        if with_critic:
+            pairs.append(("critic", self.critic, self.target_critic))
+        for name, net, target in pairs:
+            net.params.copy_(_joined(ckpt, name, net))
+            target.params.copy_(net.params)
+        return with_critic
 
     def save_training_state(self, path: str | os.PathLike[str]) -> None:
         """Everything `load_training_state` needs to continue bit-identically."""

@@ -7,33 +7,12 @@ from pathlib import Path
 
 from agents.config import DDPGConfig
 from agents.policy import load_actor
+from twin.actors import actor_file
 from twin.cli import InputError
-from twin.models import MODELS_DIR
 from twin.trial import Policy
 
-POLICIES_DIR = MODELS_DIR / "policies"
 #: The width of the twin's observation (eq. obs_design), the input an actor must take.
 OBS_DIM = DDPGConfig().obs_dim
-
-
-def shipped_policies() -> list[str]:
-    return sorted(p.stem for p in POLICIES_DIR.glob("*.safetensors"))
-
-
-def actor_file(policy: str | Path, *, also_allowed: str = "") -> Path:
-    """The ``.safetensors`` file of an actor given by path or by a shipped actor's name; an
-    unknown name is an error listing the shipped actors (and ``also_allowed``)."""
-    path = Path(policy)
-    if path.suffix == ".safetensors" or path.parent != Path("."):
-        if not path.is_file():
-            raise FileNotFoundError(f"policy file {str(policy)!r} does not exist")
-        return path
-    if (POLICIES_DIR / f"{policy}.safetensors").is_file():
-        return POLICIES_DIR / f"{policy}.safetensors"
-    raise InputError(
-        f"unknown policy {str(policy)!r}; shipped actors: {', '.join(shipped_policies()) or '-'}"
-        f"{also_allowed}; or a .safetensors path"
-    )
 
 
 def check_fits_the_twin(path: Path, obs_dim: int) -> None:

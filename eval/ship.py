@@ -17,9 +17,9 @@ import shutil
 from pathlib import Path
 
 from agents.config import DDPGConfig
-from eval.policies import POLICIES_DIR
 from eval.reference import REFERENCE_CONTROLLERS
 from eval.rollout import rollout
+from twin.actors import POLICIES_DIR
 from twin.cli import InputError, user_errors_reported
 from twin.files import write_text_atomically, written_atomically
 from twin.train import TrainConfig
@@ -33,6 +33,8 @@ _OPTIONS = {
     "eval_seconds": "--eval-seconds",
     "checkpoint_every_minutes": "--checkpoint-every",
     "bring_down_after_upright_s": "--bring-down-after",
+    "randomize": "--randomize",
+    "init_from": "--init-from",
 }
 #: What a finished run folder holds that shipping needs (``python -m twin.train`` writes them).
 RUN_FILES = ("config.json", "actor.safetensors")

@@ -75,6 +75,19 @@ def not_a_run(tmp: Path) -> None:
 
 #: Cases, as tuples of the fields of ``Case``.
 TRAINING_CASES = [
+    ("twin.train", ["--init-from", "nobody", "--out", "{tmp}/run"], "unknown policy 'nobody'"),
+    (
+        "twin.train",
+        ["--init-from", "{tmp}/half", "--out", "{tmp}/run"],
+        "{tmp}/half is not a finished training run: it has no agent.safetensors",
+        not_a_run,
+    ),
+    (
+        "twin.train",
+        ["--init-from", "{tmp}/five_inputs.safetensors", "--out", "{tmp}/run"],
+        "its actor_sizes is (5, 128, 128, 1), this agent's (8, 128, 128, 1)",
+        actors,
+    ),
     ("twin.train", ["--randomize", "narrow", "--out", "{tmp}/run"], "unknown box 'narrow'"),
     (
         "twin.train",

@@ -8,8 +8,8 @@ import json
 
 import pytest
 
-from eval.policies import POLICIES_DIR
 from eval.rollout import rollout
+from twin.actors import POLICIES_DIR
 
 TRIAL_S = 20.0
 SWING_UP_BOUND_S = {

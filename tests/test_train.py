@@ -14,12 +14,15 @@ from rerun.chunk import RrdReader
 from safetensors.numpy import load_file
 
 from agents.config import DDPGConfig
+from agents.ddpg import DDPG
 from twin import boxes, overrides, train, training_log, trial
 from twin.can import protocol
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 from twin.can.link import Link
 from twin.cli import STOPPED_STATUS
+from twin.config import ControlConfig
+from twin.models import MODELS_DIR
 from twin.snapshot import load_state, save_state
 from twin.trainer import last_checkpoint
 
@@ -141,6 +144,50 @@ def test_a_randomized_run_redraws_the_rig_at_each_restart_and_resumes_bit_identi
     train.main(["--resume", str(resumed), "--no-progress"])
     assert_same_agent(resumed, run_dir)
     assert deterministic(resumed) == deterministic(run_dir)
+
+
+def new_agent(argv):
+    """The agent a new run with the options ``argv`` starts with."""
+    parser = train.build_parser()
+    config, agent_config, _ = train.configs(parser, parser.parse_args(argv), ControlConfig())
+    return train.initial_agent(config, agent_config)
+
+
+def params(net) -> np.ndarray:
+    return net.params.numpy().copy()
+
+
+def test_a_run_from_a_shipped_actor_starts_from_it_with_short_run_defaults(tmp_path):
+    prior = load_file(MODELS_DIR / "policies" / "long_rod.safetensors")
+    agent = new_agent(["--init-from", "long_rod"])
+    for i in range(len(agent.config.actor_sizes) - 1):
+        np.testing.assert_array_equal(agent.policy.weights[i], prior[f"actor.{i}.weight"])
+    np.testing.assert_array_equal(params(agent.target_actor), params(agent.actor))
+    c = agent.config
+    assert c.ou_sigma_init == train.FINE_TUNING_SIGMA_INIT < DDPGConfig().ou_sigma_init
+    assert c.actor_lr_init == pytest.approx(DDPGConfig().actor_lr_init * 0.1)
+    assert c.critic_lr_init == DDPGConfig().critic_lr_init  # a fresh critic: the report's
+    assert (
+        new_agent(["--init-from", "long_rod", "--agent", "ou_sigma_init=0.1"]).config.ou_sigma_init
+        == 0.1
+    )
+    out = tmp_path / "tuned"
+    short = ["--minutes", "0.05", "--eval-seconds", "1", "--no-progress"]
+    train.main(["--model", "long_rod", "--init-from", "long_rod", "--out", str(out), *short])
+    tuned = load_file(out / "actor.safetensors")
+    assert not np.array_equal(tuned["actor.0.weight"], prior["actor.0.weight"])
+    assert json.loads((out / "config.json").read_text())["train"]["init_from"].endswith(
+        "long_rod.safetensors"
+    )
+
+
+def test_a_run_from_a_run_folder_starts_from_its_actor_and_critic(run_dir):
+    saved = DDPG.load(run_dir / "agent.safetensors")
+    agent = new_agent(["--model", "short_rod", "--init-from", str(run_dir)])
+    for net in ("actor", "critic", "target_actor", "target_critic"):
+        expected = getattr(saved, net.removeprefix("target_"))
+        np.testing.assert_array_equal(params(getattr(agent, net)), params(expected), net)
+    assert agent.config.critic_lr_init == pytest.approx(DDPGConfig().critic_lr_init * 0.1)
 
 
 def test_a_finished_run_resumed_writes_its_outputs_again(run_dir, tmp_path):

@@ -20,12 +20,15 @@ forgets the swing-up (recipe-findings §3).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import twin
+from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin import boxes, overrides
+from twin.actors import actor_or_run_file
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 from twin.can.faults import Faults
@@ -49,6 +52,16 @@ AGENT_SET_BY = {
     "seed": "--seed",
     "dt_s": "the control period (ControlConfig.dt_s)",
 }
+#: A fine-tuning run (--init-from) starts from a policy that already swings up: exploration a
+#: quarter of the report's σ^init, lest it knock the pole off what the prior holds, and
+#: learning rates a tenth of the report's (the critic's only if it was loaded: a fresh critic
+#: learns from scratch). Defaults beneath --agent, which overrides them.
+FINE_TUNING_SIGMA_INIT = DDPGConfig().ou_sigma_init / 4
+FINE_TUNING_LR_SCALE = 0.1
+#: The networks' shape, taken from the checkpoint a fine-tuning run starts from.
+ARCHITECTURE = ("actor_hidden", "critic_hidden", "leaky_alpha", "actor_output_bound")
+#: The checkpoints --init-from reads.
+START_KINDS = (checkpoint.ACTOR, checkpoint.AGENT, checkpoint.TRAINING_STATE)
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
 EPILOG = f"""exit status:
   0  the run is done
@@ -116,6 +129,14 @@ def build_parser() -> argparse.ArgumentParser:
         "seeded by --seed; the draws go into metrics.jsonl and train.rrd (/rig); the "
         "noise-free trials stay on --model itself. Not with --link can",
     )
+    parser.add_argument(
+        "--init-from",
+        metavar="ACTOR_OR_RUN",
+        help="fine-tune: start from a shipped actor (long_rod, short_rod), an actor or agent "
+        ".safetensors file, or a run folder (its agent.safetensors: actor and critic); targets "
+        f"start equal to them, σ^init is {FINE_TUNING_SIGMA_INIT:g} and the learning rates "
+        f"×{FINE_TUNING_LR_SCALE:g} (the critic's if it was loaded) unless --agent sets them",
+    )
     overrides.add_option(parser, "--agent", DDPGConfig, AGENT_SET_BY, "actor_output_bound=none")
     parser.add_argument(
         "--link",
@@ -166,8 +187,13 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
     twin.models.load(config.model)
     if config.randomize:
         boxes.box(config.randomize)
+    prior = {}
+    if args.init_from is not None:
+        start = actor_or_run_file(args.init_from)
+        config = dataclasses.replace(config, init_from=str(start))
+        prior = fine_tuning_defaults(checkpoint.read(start, START_KINDS))
     agent = DDPGConfig(
-        **dict(args.agent),
+        **prior | dict(args.agent),
         total_steps=config.steps(control.dt_s),
         seed=config.seed,
         dt_s=control.dt_s,
@@ -180,6 +206,27 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
         faults=Faults(**dict(args.faults)),
     )
     return config, agent, link
+
+
+def fine_tuning_defaults(prior: checkpoint.Checkpoint) -> dict:
+    """The agent's fields a run that starts from ``prior`` takes by default: its networks'
+    shape, and the exploration and learning rates of a short run (``FINE_TUNING_*``)."""
+    defaults, scale = DDPGConfig(), FINE_TUNING_LR_SCALE
+    fields = {name: getattr(prior.config, name) for name in ARCHITECTURE}
+    fields |= {"ou_sigma_init": FINE_TUNING_SIGMA_INIT}
+    networks = ("actor", "critic") if prior.kind != checkpoint.ACTOR else ("actor",)
+    for net in networks:
+        for end in ("init", "final"):
+            fields[f"{net}_lr_{end}"] = getattr(defaults, f"{net}_lr_{end}") * scale
+    return fields
+
+
+def initial_agent(config: TrainConfig, agent_config: DDPGConfig) -> DDPG:
+    """A new run's agent: fresh, or started from ``config.init_from``."""
+    agent = DDPG(agent_config)
+    if config.init_from is not None:
+        agent.start_from(config.init_from)
+    return agent
 
 
 def _source(
@@ -236,7 +283,7 @@ def main(argv: list[str] | None = None) -> Path:
             out = args.out or timestamped_output(Path(config.model).stem, f"seed{config.seed}")
             source = _source(
                 config,
-                DDPG(agent_config),
+                initial_agent(config, agent_config),
                 control,
                 link,
                 realtime=args.realtime,

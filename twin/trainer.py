@@ -61,6 +61,9 @@ class TrainConfig:
     #: A twin.boxes box: the rig redrawn from it at every restart (domain randomisation);
     #: None trains on the model itself.
     randomize: str | None = None
+    #: The checkpoint the agent starts from (twin.actors.actor_or_run_file): a prior, as on
+    #: the rig from what the twin learned; None starts afresh.
+    init_from: str | None = None
 
     def steps(self, dt_s: float) -> int:
         """The run's training steps at the control period ``dt_s`` (ControlConfig.dt_s)."""

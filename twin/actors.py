@@ -1,0 +1,46 @@
+"""Trained actors by name or path: the ones shipped in ``models/policies/``, files, run folders.
+
+A shipped actor is named by its file's stem (``long_rod``, ``short_rod``); any other is a
+``.safetensors`` path (an actor, agent or training-state checkpoint of ``agents``). A
+training run's folder stands for its ``agent.safetensors`` (actor and critic).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from twin.cli import InputError
+from twin.models import MODELS_DIR
+
+POLICIES_DIR = MODELS_DIR / "policies"
+
+
+def shipped_policies() -> list[str]:
+    return sorted(p.stem for p in POLICIES_DIR.glob("*.safetensors"))
+
+
+def actor_file(policy: str | Path, *, also_allowed: str = "") -> Path:
+    """The ``.safetensors`` file of an actor given by path or by a shipped actor's name; an
+    unknown name is an error listing the shipped actors (and ``also_allowed``)."""
+    path = Path(policy)
+    if path.suffix == ".safetensors" or path.parent != Path("."):
+        if not path.is_file():
+            raise FileNotFoundError(f"policy file {str(policy)!r} does not exist")
+        return path
+    if (POLICIES_DIR / f"{policy}.safetensors").is_file():
+        return POLICIES_DIR / f"{policy}.safetensors"
+    raise InputError(
+        f"unknown policy {str(policy)!r}; shipped actors: {', '.join(shipped_policies()) or '-'}"
+        f"{also_allowed}; or a .safetensors path"
+    )
+
+
+def actor_or_run_file(source: str | Path) -> Path:
+    """The checkpoint to start from: a run folder's ``agent.safetensors``, or ``actor_file``."""
+    path = Path(source)
+    if path.is_dir():
+        agent = path / "agent.safetensors"
+        if not agent.is_file():
+            raise InputError(f"{path} is not a finished training run: it has no agent.safetensors")
+        return agent
+    return actor_file(source, also_allowed="; a run folder")
