@@ -26,3 +26,14 @@ def test_a_rig_far_outside_the_box_shows_up_as_not_held():
     table = robustness.summary_table(metrics)
     assert table["held"] == 1 and table["held_share"] == 0.5
     assert table["swing_up_time_s"]["median"] == metrics[0]["swing_up_time_s"]
+
+
+def test_a_fitted_box_draws_around_identifys_fit(tmp_path):
+    fit = {"values": {"servo_delay_s": 0.01}, "sigmas": {"servo_delay_s": 0.001}}
+    (tmp_path / "identify.json").write_text(json.dumps({"fit": fit}))
+    out = tmp_path / "out"
+    argv = ["--policy", "long_rod", "--box", f"fitted:{tmp_path}", "--rigs", "4", "--seconds", "1"]
+    result = robustness.main([*argv, "--out", str(out), "--no-progress", "--workers", "1"])
+    delays = [rig["values"]["servo_delay_s"] for rig in result["rigs"]]
+    assert all(0.007 <= delay <= 0.013 for delay in delays) and len(set(delays)) == 4
+    assert [rig["variant"]["servo_delay_s"] for rig in result["rigs"]] == delays
