@@ -45,8 +45,7 @@ import twin
 from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.dense import join_named
-from eval.policies import check_fits_the_twin
-from twin.actors import actor_file
+from twin.actors import actor_file, check_fits_the_twin
 from twin.can import protocol
 from twin.can.bus import SimulatedBus
 from twin.can.bus_log import metadata_path

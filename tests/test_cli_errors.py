@@ -84,8 +84,13 @@ TRAINING_CASES = [
     ),
     (
         "twin.train",
+        ["--init-from", "long_rod", "--agent", "actor_hidden=[16,16]", "--out", "{tmp}/run"],
+        "long_rod.safetensors: its actor_sizes is (8, 128, 128, 1), this agent's (8, 16, 16, 1)",
+    ),
+    (
+        "twin.train",
         ["--init-from", "{tmp}/five_inputs.safetensors", "--out", "{tmp}/run"],
-        "its actor_sizes is (5, 128, 128, 1), this agent's (8, 128, 128, 1)",
+        "the actor takes 5 inputs; the twin's observation (eq. obs_design) has 8 features",
         actors,
     ),
     ("twin.train", ["--randomize", "narrow", "--out", "{tmp}/run"], "unknown box 'narrow'"),

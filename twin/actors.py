@@ -9,10 +9,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from agents.config import DDPGConfig
 from twin.cli import InputError
 from twin.models import MODELS_DIR
 
 POLICIES_DIR = MODELS_DIR / "policies"
+#: The width of the twin's observation (eq. obs_design), the input an actor must take.
+OBS_DIM = DDPGConfig().obs_dim
 
 
 def shipped_policies() -> list[str]:
@@ -44,3 +47,13 @@ def actor_or_run_file(source: str | Path) -> Path:
             raise InputError(f"{path} is not a finished training run: it has no agent.safetensors")
         return agent
     return actor_file(source, also_allowed="; a run folder")
+
+
+def check_fits_the_twin(path: Path, obs_dim: int) -> None:
+    """An actor for the twin takes its observation's features; a checkpoint of another shape is
+    the user's mistake, not a failure in the first step."""
+    if obs_dim != OBS_DIM:
+        raise InputError(
+            f"{path}: the actor takes {obs_dim} inputs; the twin's observation (eq. obs_design) "
+            f"has {OBS_DIM} features"
+        )

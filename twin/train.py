@@ -30,7 +30,7 @@ from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin import boxes, overrides
-from twin.actors import actor_or_run_file
+from twin.actors import actor_or_run_file, check_fits_the_twin
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 from twin.can.faults import Faults
@@ -193,7 +193,9 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
     if args.init_from is not None:
         start = actor_or_run_file(args.init_from)
         config = dataclasses.replace(config, init_from=str(start))
-        prior = fine_tuning_defaults(checkpoint.read(start, START_KINDS))
+        prior_checkpoint = checkpoint.read(start, START_KINDS)
+        check_fits_the_twin(start, prior_checkpoint.config.obs_dim)
+        prior = fine_tuning_defaults(prior_checkpoint)
     agent = DDPGConfig(
         **prior | dict(args.agent),
         total_steps=config.steps(control.dt_s),
