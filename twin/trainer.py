@@ -35,6 +35,7 @@ from twin import boxes, training_log
 from twin.cli import InputError, RunStopped
 from twin.config import ControlConfig
 from twin.files import write_text_atomically, written_atomically
+from twin.randomization import RandomizedTwin
 from twin.snapshot import get_env_state, load_state, save_state, set_env_state
 from twin.trial import PlantRestarts, run_trial, swing_up_time_s
 
@@ -89,18 +90,17 @@ class Step:
     updates: int
 
 
-def training_env(
-    config: TrainConfig, control: ControlConfig, model_params: dict[str, float] | None = None
-):
-    """The twin a run trains on: continuing (no time limit), seeded with the run's seed, the
-    model's parameters changed by ``model_params`` (a drawn rig) if given."""
-    return twin.make_env(
-        config.model,
-        seed=config.seed,
-        config=control,
-        time_limit_s=float("inf"),
-        model_params=model_params,
-    )
+def training_env(config: TrainConfig, control: ControlConfig):
+    """The twin a run trains on: continuing (no time limit), seeded with the run's seed; with
+    ``config.randomize`` a ``RandomizedTwin``, its rig drawn from that box at every reset."""
+    if config.randomize:
+        return RandomizedTwin(config.model, boxes.box(config.randomize), config.seed, control)
+    return twin.make_env(config.model, seed=config.seed, config=control, time_limit_s=float("inf"))
+
+
+def rig_draws(env) -> dict:
+    """What a minute's metrics line gets from a randomised twin: its new draws (else nothing)."""
+    return {"rig_draws": env.new_draws()} if isinstance(env, RandomizedTwin) else {}
 
 
 class StepSource(abc.ABC):
@@ -163,20 +163,11 @@ class StepSource(abc.ABC):
 
 class DirectSource(StepSource):
     """The agent and the twin in one loop: the twin restarts from hanging rest at the hard
-    limit and at the bring-down. With ``TrainConfig.randomize`` the rig is drawn from that
-    box (twin.boxes) at the start and redrawn at every restart, seeded by the run's seed: a
-    fresh physics of the drawn variant under the same task, each draw recorded (``draws``)."""
+    limit and at the bring-down (on a rig drawn anew, with ``TrainConfig.randomize``)."""
 
     def __init__(self, config: TrainConfig, agent: DDPG, control: ControlConfig):
         super().__init__(config, agent, control)
-        self.box = boxes.box(config.randomize) if config.randomize else None
-        self.rig_rng = np.random.default_rng(config.seed)
-        #: The rigs drawn: the step from which each applies, and its box values.
-        self.draws: list[dict] = []
-        self._draws_reported = 0
         self.env = training_env(config, control)
-        if self.box is not None:
-            self._redraw(0)
         self.observation = self.env.reset().observation
         self.counters: dict[str, int] = {}
         self.restarts = PlantRestarts(
@@ -196,31 +187,12 @@ class DirectSource(StepSource):
             losses, updates = np.array([info["critic_loss"], info["actor_loss"]]), 1
         row = training_log.step_row(observation, float(action[0]), time_step.reward)
         if self.restarts(time_step):
-            if self.box is not None:
-                self._redraw(k + 1)
             observation = self.env.reset().observation
         self.observation = observation
         return Step(row, losses, updates)
 
-    def _redraw(self, k: int) -> None:
-        """A rig from the box, from step ``k`` on."""
-        values = boxes.draw(self.box, self.config.model, self.rig_rng)
-        self.draws.append({"step": k, **values})
-        self._put_on_rig(values)
-
-    def _put_on_rig(self, values: dict[str, float]) -> None:
-        """The twin on the rig ``values``: its physics anew, the task's RNG carried on."""
-        random_state = self.env.task.random.get_state()
-        params = boxes.variant_params(self.config.model, values)
-        self.env = training_env(self.config, self.control, params)
-        self.env.task.random.set_state(random_state)
-
     def minute_figures(self) -> dict:
-        if self.box is None:
-            return dict(self.counters)
-        new_draws = self.draws[self._draws_reported :]
-        self._draws_reported = len(self.draws)
-        return dict(self.counters) | {"rig_draws": new_draws}
+        return dict(self.counters) | rig_draws(self.env)
 
     def get_state(self) -> dict:
         state = {
@@ -228,40 +200,28 @@ class DirectSource(StepSource):
             "upright_steps": self.restarts.bring_down.upright_steps,
             "counters": dict(self.counters),
         }
-        if self.box is not None:
-            state["rig"] = {
-                "rng": self.rig_rng.bit_generator.state,
-                "draws": self.draws,
-                "reported": self._draws_reported,
-            }
+        if isinstance(self.env, RandomizedTwin):
+            state["rig"] = self.env.get_state()
         return state
 
     def set_state(self, state: dict) -> None:
-        if self.box is not None:
-            rig = state["rig"]
-            self.rig_rng.bit_generator.state = rig["rng"]
-            self.draws, self._draws_reported = rig["draws"], rig["reported"]
-            last = {k: v for k, v in self.draws[-1].items() if k != "step"}
-            self._put_on_rig(last)
-            self.env.reset()  # the task's state exists from a reset on; restored below
+        if isinstance(self.env, RandomizedTwin):
+            self.env.set_state(state["rig"])
         set_env_state(self.env, state["env"])
         self.observation = self.env.task.get_observation(self.env.physics)
         self.restarts.bring_down.upright_steps = state["upright_steps"]
         self.counters.update(state["counters"])
 
     def extra_series(self) -> Iterable[tuple[str, np.ndarray, np.ndarray]]:
-        """Each drawn parameter under /rig, on sim_time from the step its rig applies."""
-        if self.box is None:
-            return
-        t_s = np.array([draw["step"] for draw in self.draws]) * self.control.dt_s
-        for name in self.box.parameters:
-            yield f"rig/{name}", t_s, np.array([draw[name] for draw in self.draws])
+        """A randomised twin's draws under /rig, from the step each applies."""
+        if isinstance(self.env, RandomizedTwin):
+            yield from self.env.series(np.arange(self.env.steps + 1) * self.control.dt_s)
 
     def extra_views(self) -> tuple[rrb.Container | rrb.View, ...]:
-        """Tab "rig draws": one view per drawn parameter, the whole run."""
-        if self.box is None:
-            return ()
-        return (training_log.rig_draws_tab(self.box.parameters),)
+        """Tab "rig draws" of a randomised twin."""
+        if isinstance(self.env, RandomizedTwin):
+            return (training_log.rig_draws_tab(self.env.box.parameters),)
+        return ()
 
 
 class Trainer:
