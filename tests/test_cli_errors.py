@@ -94,11 +94,6 @@ TRAINING_CASES = [
         actors,
     ),
     ("twin.train", ["--randomize", "narrow", "--out", "{tmp}/run"], "unknown box 'narrow'"),
-    (
-        "twin.train",
-        ["--randomize", "default", "--link", "can", "--out", "{tmp}/run"],
-        "--randomize needs --link direct",
-    ),
     ("twin.train", ["--model", "middle_rod", "--out", "{tmp}/run"], "middle_rod"),
     ("twin.train", ["--model", "{tmp}/missing.xml"], "missing.xml"),
     (  # an MJCF file of another model: dm_control's cart-pole has no joint cart_slide

@@ -267,6 +267,24 @@ def test_resume_of_a_can_run_continues_bit_identically(tmp_path):
     assert (resumed / "bus-2.json").read_text() == (run_dir / "bus-2.json").read_text()
 
 
+def test_a_randomized_can_run_redraws_the_dsps_twin_and_resumes_bit_identically(
+    tmp_path, monkeypatch
+):
+    monkeypatch.setattr(trial, "UPRIGHT_RAD", 4.0)  # every pose upright: a bring-down each 1 s
+    run_dir = tmp_path / "run"
+    options = ["--randomize", "default", "--bring-down-after", "1"]
+    train.main([*CAN, *options, "--out", str(run_dir)])
+    draws = [draw for line in deterministic(run_dir) for draw in line["rig_draws"]]
+    assert len(draws) >= 3 and len({d["rod_length_m"] for d in draws}) == len(draws)
+    samples = logged_samples(run_dir / "train.rrd")
+    # metrics.jsonl has the training minutes' draws; train.rrd also those of the deployment
+    assert samples["/rig/servo_delay_s"] >= len(draws)
+    resumed = resumed_copy(run_dir, tmp_path, "step-0000120")
+    train.main(["--resume", str(resumed), "--no-progress"])
+    assert_same_agent(resumed, run_dir)
+    assert deterministic(resumed) == deterministic(run_dir)
+
+
 def test_a_state_of_arrays_and_json_values_reads_back_as_written(tmp_path):
     state = {
         "a": np.arange(3, dtype=np.float32),

@@ -60,8 +60,10 @@ class RandomizedTwin:
         return new
 
     def series(self, times_s: np.ndarray) -> Iterator[tuple[str, np.ndarray, np.ndarray]]:
-        """Each drawn parameter under /rig (train.rrd), at ``times_s[step]`` of its draw."""
-        t_s = np.asarray(times_s)[[draw["step"] for draw in self.draws]]
+        """Each drawn parameter under /rig (train.rrd), at ``times_s[step]`` of its draw (the
+        last time for a draw after it: a twin reset since)."""
+        steps = np.array([draw["step"] for draw in self.draws])
+        t_s = np.asarray(times_s)[np.minimum(steps, len(times_s) - 1)]
         for name in self.box.parameters:
             yield f"rig/{name}", t_s, np.array([draw[name] for draw in self.draws])
 

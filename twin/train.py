@@ -129,7 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="domain randomisation: draw the rig from BOX (twin.boxes: default, wide, "
         "fitted:REPORT) at the start and anew at every bring-down and hard-limit reset, "
         "seeded by --seed; the draws go into metrics.jsonl and train.rrd (/rig); the "
-        "noise-free trials stay on --model itself. Not with --link can",
+        "noise-free trials stay on --model itself. With --link can the DSP emulator's twin "
+        "is redrawn",
     )
     parser.add_argument(
         "--init-from",
@@ -167,8 +168,6 @@ def configs(parser: argparse.ArgumentParser, args: argparse.Namespace, control: 
             parser.error(f"--{name} needs --link can")
     if args.realtime and args.link != "can":
         parser.error("--realtime needs --link can")
-    if args.randomize and args.link == "can":
-        parser.error("--randomize needs --link direct: the DSP emulator's twin is not redrawn")
     try:
         return _configs(args, control)
     except (ValueError, FileNotFoundError) as error:

@@ -54,7 +54,8 @@ from twin.can.faults import Faults, FaultyBus
 from twin.can.log_parts import LogParts
 from twin.can.protocol import BOOT_MODULO, Mode
 from twin.config import ControlConfig
-from twin.trainer import Step, StepSource, TrainConfig, training_env
+from twin.randomization import RandomizedTwin
+from twin.trainer import Step, StepSource, TrainConfig, rig_draws, training_env
 
 #: Per-tick series of train.rrd under /can.
 TICK_SERIES = (
@@ -283,11 +284,18 @@ class CanSource(StepSource):
             switched_s - offset_s,
             np.array(_transfer_durations(link.dsp.accepted)),
         )
+        if isinstance(link.dsp.env, RandomizedTwin):  # the DSP's twin steps once a tick
+            yield from link.dsp.env.series(ticks["t_s"] - offset_s)
 
-    def extra_views(self) -> tuple[rrb.Container]:
-        """A tab "CAN bus" with one time-series view per series of /can, the whole run."""
+    def extra_views(self) -> tuple[rrb.Container, ...]:
+        """A tab "CAN bus" with one time-series view per series of /can, the whole run; with a
+        randomised twin, its tab "rig draws"."""
         views = layout.quantity_views("/can", CAN_QUANTITIES, layout.whole("sim_time"))
-        return (rrb.Grid(*views, grid_columns=2, name="CAN bus"),)
+        bus = rrb.Grid(*views, grid_columns=2, name="CAN bus")
+        env = self.link.dsp.env
+        if isinstance(env, RandomizedTwin):
+            return bus, training_log.rig_draws_tab(env.box.parameters)
+        return (bus,)
 
     def step(self, k: int) -> Step:
         """Control periods until one in train mode; that one is the training step. While it
@@ -312,7 +320,8 @@ class CanSource(StepSource):
     def minute_figures(self) -> dict:
         """The DSP's restarts so far, and the bus figures of the minute under "bus"."""
         counters = self.link.dsp.counters
-        return {name: counters[name] for name in _RESTARTS} | {"bus": self._minute_bus_figures()}
+        restarts = {name: counters[name] for name in _RESTARTS}
+        return restarts | {"bus": self._minute_bus_figures()} | rig_draws(self.link.dsp.env)
 
     def finish(self) -> None:
         """After training: the final actor to the DSP, which then runs it (run mode)."""
@@ -330,16 +339,22 @@ class CanSource(StepSource):
             "minute_start": self._minute_start,
             "log_parts": self.log.done,
             "made_by": self.log.metadata["made_by"],
-        }
+        } | self._rig_state()
 
     def set_state(self, state: dict) -> None:
         """As ``get_state`` found it; the bus log goes on with the part after the saved ones,
         made by the run's first command."""
+        if isinstance(self.link.dsp.env, RandomizedTwin):
+            self.link.dsp.env.set_state(state["rig"])  # before the DSP restores its twin
         self.link.set_state(state["link"])
         self.ticks = {name: values.tolist() for name, values in state["ticks"].items()}
         self.train_start_s = state["train_start_s"]
         self._minute_start = state["minute_start"]
         self.log = LogParts(self._log_metadata(state["made_by"]), done=state["log_parts"])
+
+    def _rig_state(self) -> dict:
+        env = self.link.dsp.env
+        return {"rig": env.get_state()} if isinstance(env, RandomizedTwin) else {}
 
     def _tick(self) -> Tick:
         link = self.link
