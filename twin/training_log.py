@@ -8,8 +8,8 @@ replaying it): the viewer has one active timeline per recording, so trials, whic
 own time, get a recording of their own. Both are rewritten whole (atomically) at every
 checkpoint from the run's arrays, one bulk ``send_columns`` call per series. A trainer adds
 series of its own to train.rrd, and the blueprint tabs that show them, through
-``extra_series`` and ``extra_views`` (the CAN trainer's bus figures under /can; the direct
-trainer has none).
+``extra_series`` and ``extra_views`` (the CAN trainer's bus figures under /can; a
+randomised run's draws under /rig, tab "rig draws").
 """
 
 from __future__ import annotations
