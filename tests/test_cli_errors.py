@@ -75,6 +75,25 @@ def not_a_run(tmp: Path) -> None:
 
 #: Cases, as tuples of the fields of ``Case``.
 TRAINING_CASES = [
+    ("twin.train", ["--init-from", "nobody", "--out", "{tmp}/run"], "unknown policy 'nobody'"),
+    (
+        "twin.train",
+        ["--init-from", "{tmp}/half", "--out", "{tmp}/run"],
+        "{tmp}/half is not a finished training run: it has no agent.safetensors",
+        not_a_run,
+    ),
+    (
+        "twin.train",
+        ["--init-from", "long_rod", "--agent", "actor_hidden=[16,16]", "--out", "{tmp}/run"],
+        "long_rod.safetensors: its actor_sizes is (8, 128, 128, 1), this agent's (8, 16, 16, 1)",
+    ),
+    (
+        "twin.train",
+        ["--init-from", "{tmp}/five_inputs.safetensors", "--out", "{tmp}/run"],
+        "the actor takes 5 inputs; the twin's observation (eq. obs_design) has 8 features",
+        actors,
+    ),
+    ("twin.train", ["--randomize", "narrow", "--out", "{tmp}/run"], "unknown box 'narrow'"),
     ("twin.train", ["--model", "middle_rod", "--out", "{tmp}/run"], "middle_rod"),
     ("twin.train", ["--model", "{tmp}/missing.xml"], "missing.xml"),
     (  # an MJCF file of another model: dm_control's cart-pole has no joint cart_slide
@@ -157,8 +176,21 @@ RECORDING_CASES = [
         "chirp_s must be >= 0",
     ),
 ]
+ROBUSTNESS = ["--policy", "energy_lqr", "--rigs", "1", "--seconds", "0.1", "--out", "{tmp}/out"]
 ROLLOUT = ["--policy", "long_rod", "--seconds", "0.1", "--out", "{tmp}/out"]
 EVALUATION_CASES = [
+    ("eval.robustness", [*ROBUSTNESS, "--rigs", "0"], "argument --rigs: must be an int > 0"),
+    ("eval.robustness", [*ROBUSTNESS, "--workers", "0"], "argument --workers: must be"),
+    ("eval.robustness", [*ROBUSTNESS, "--box", "narrow"], "unknown box 'narrow'; known:"),
+    ("eval.robustness", [*ROBUSTNESS, "--box", "fitted:{tmp}/gone.json"], "gone.json"),
+    (
+        "eval.robustness",
+        [*ROBUSTNESS, "--box", "fitted:{tmp}/notes.txt"],
+        "is not a twin.identify report",
+        text_file,
+    ),
+    ("eval.robustness", [*ROBUSTNESS, "--policy", "nobody"], "unknown policy 'nobody'"),
+    ("eval.robustness", [*ROBUSTNESS, "--model", "middle_rod"], "unknown model 'middle_rod'"),
     ("eval.screenshots", ["{tmp}/gone.rrd"], "no such recording: {tmp}/gone.rrd"),
     ("eval.screenshots", ["{tmp}/gone.rrd", "--wait-s", "0"], "argument --wait-s: must be"),
     ("eval.rollout", ["--policy", "long_rod", "--seconds", "x"], "--seconds"),

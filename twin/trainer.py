@@ -31,10 +31,11 @@ from tqdm import tqdm
 import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
-from twin import training_log
+from twin import boxes, training_log
 from twin.cli import InputError, RunStopped
 from twin.config import ControlConfig
 from twin.files import write_text_atomically, written_atomically
+from twin.randomization import RandomizedTwin
 from twin.snapshot import get_env_state, load_state, save_state, set_env_state
 from twin.trial import PlantRestarts, run_trial, swing_up_time_s
 
@@ -58,6 +59,12 @@ class TrainConfig:
     eval_seconds: float = 20.0
     checkpoint_every_minutes: float = 5.0
     bring_down_after_upright_s: float = 20.0  # 0: never (the rig's recipe)
+    #: A twin.boxes box: the rig redrawn from it at every restart (domain randomisation);
+    #: None trains on the model itself.
+    randomize: str | None = None
+    #: The checkpoint the agent starts from (twin.actors.actor_or_run_file): a prior, as on
+    #: the rig from what the twin learned; None starts afresh.
+    init_from: str | None = None
 
     def steps(self, dt_s: float) -> int:
         """The run's training steps at the control period ``dt_s`` (ControlConfig.dt_s)."""
@@ -84,8 +91,16 @@ class Step:
 
 
 def training_env(config: TrainConfig, control: ControlConfig):
-    """The twin a run trains on: continuing (no time limit), seeded with the run's seed."""
+    """The twin a run trains on: continuing (no time limit), seeded with the run's seed; with
+    ``config.randomize`` a ``RandomizedTwin``, its rig drawn from that box at every reset."""
+    if config.randomize:
+        return RandomizedTwin(config.model, boxes.box(config.randomize), config.seed, control)
     return twin.make_env(config.model, seed=config.seed, config=control, time_limit_s=float("inf"))
+
+
+def rig_draws(env) -> dict:
+    """What a minute's metrics line gets from a randomised twin: its new draws (else nothing)."""
+    return {"rig_draws": env.new_draws()} if isinstance(env, RandomizedTwin) else {}
 
 
 class StepSource(abc.ABC):
@@ -148,7 +163,7 @@ class StepSource(abc.ABC):
 
 class DirectSource(StepSource):
     """The agent and the twin in one loop: the twin restarts from hanging rest at the hard
-    limit and at the bring-down."""
+    limit and at the bring-down (on a rig drawn anew, with ``TrainConfig.randomize``)."""
 
     def __init__(self, config: TrainConfig, agent: DDPG, control: ControlConfig):
         super().__init__(config, agent, control)
@@ -177,20 +192,36 @@ class DirectSource(StepSource):
         return Step(row, losses, updates)
 
     def minute_figures(self) -> dict:
-        return dict(self.counters)
+        return dict(self.counters) | rig_draws(self.env)
 
     def get_state(self) -> dict:
-        return {
+        state = {
             "env": get_env_state(self.env),
             "upright_steps": self.restarts.bring_down.upright_steps,
             "counters": dict(self.counters),
         }
+        if isinstance(self.env, RandomizedTwin):
+            state["rig"] = self.env.get_state()
+        return state
 
     def set_state(self, state: dict) -> None:
+        if isinstance(self.env, RandomizedTwin):
+            self.env.set_state(state["rig"])
         set_env_state(self.env, state["env"])
         self.observation = self.env.task.get_observation(self.env.physics)
         self.restarts.bring_down.upright_steps = state["upright_steps"]
         self.counters.update(state["counters"])
+
+    def extra_series(self) -> Iterable[tuple[str, np.ndarray, np.ndarray]]:
+        """A randomised twin's draws under /rig, from the step each applies."""
+        if isinstance(self.env, RandomizedTwin):
+            yield from self.env.series(np.arange(self.env.steps + 1) * self.control.dt_s)
+
+    def extra_views(self) -> tuple[rrb.Container | rrb.View, ...]:
+        """Tab "rig draws" of a randomised twin."""
+        if isinstance(self.env, RandomizedTwin):
+            return (training_log.rig_draws_tab(self.env.box.parameters),)
+        return ()
 
 
 class Trainer:
