@@ -24,7 +24,6 @@ from tqdm import tqdm
 
 from twin import models, train
 from twin.cli import positive, user_errors_reported
-from twin.config import ControlConfig
 from twin.figures import save_figure
 from twin.files import LOGS_DIR, write_text_atomically
 
@@ -61,8 +60,10 @@ def check_new_runs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     train_parser = train.build_parser()
     train_parser.error = lambda message: parser.error(f"--train-arg: {message}")
     for model in args.models:
-        options = new_run_args(args.out, model, 0, args.minutes, args.train_arg)
-        train.configs(train_parser, train_parser.parse_args(options), ControlConfig())
+        options = train_parser.parse_args(
+            new_run_args(args.out, model, 0, args.minutes, args.train_arg)
+        )
+        train.configs(train_parser, options, train.control_config(train_parser, options))
 
 
 def summarise(run: Path) -> dict:

@@ -95,6 +95,29 @@ def test_safeguard_overrides_the_applied_command_not_the_agents():
     assert all(abs(s.observation["true_state"][0]) <= 0.2 for s in steps)
 
 
+def test_without_safeguards_the_cart_runs_into_the_hard_limit():
+    env = twin.make_env("long_rod", config=twin.ControlConfig(safeguards=False))
+    steps = run(env, [1.0] * 40)
+    end = next(k for k, s in enumerate(steps) if s.last())  # at x > x_max, ~0.45 s
+    assert all(int(s.observation["safeguard"]) == Safeguard.NONE for s in steps[: end + 1])
+    assert all(s.observation["command"][1] == 0.5 for s in steps[1 : end + 1])  # only clipped
+    assert steps[end].observation["true_state"][0] > 0.2
+
+
+def test_a_guarded_reward_costs_the_steps_a_safeguard_sets():
+    def rewards(reward):
+        steps = run(twin.make_env("long_rod", config=twin.ControlConfig(reward=reward)), [1.0] * 30)
+        return np.array([s.reward for s in steps[1:]]), [
+            int(s.observation["safeguard"]) for s in steps[1:]
+        ]
+
+    report, flags = rewards("report")
+    guarded, same_flags = rewards("guarded")
+    assert flags == same_flags and Safeguard.POSITION in flags
+    penalty = np.where(np.array(flags) != Safeguard.NONE, 0.5 * 0.05, 0.0)
+    np.testing.assert_allclose(guarded, report - penalty)
+
+
 def test_angular_speed_safeguard_fires_on_a_fast_pole():
     env = twin.make_env("long_rod")
     env.reset()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from twin.config import ControlConfig
-from twin.reward import Region, reward
+from twin.reward import REWARDS, Region, StepInputs, reward, step_reward
 
 CONFIG = ControlConfig()
 SCALE = 1 - CONFIG.gamma  # 0.05
@@ -61,3 +61,86 @@ def test_ranges_hold_over_random_states():
         value, region = r(v, theta, omega, x, x_ref)
         low, high = {Region.B: (-SCALE, -SCALE / 2), Region.A: (-SCALE / 2, SCALE)}[region]
         assert low - 1e-12 <= value <= high + 1e-12
+
+
+def option(name, **fields):
+    return ControlConfig(reward=name, **fields)
+
+
+def step(v=0.0, theta=0.0, omega=0.0, x=0.0, x_ref=0.0, applied=None, guarded=False):
+    applied = min(max(v, -V_MAX), V_MAX) if applied is None else applied
+    return StepInputs(v, theta, omega, x, x_ref, applied, guarded)
+
+
+def test_the_report_option_is_the_reports_reward():
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        args = (rng.uniform(-1, 1), rng.uniform(-4, 4), rng.uniform(-30, 30))
+        args += (rng.uniform(-0.2, 0.2), rng.uniform(-0.17, 0.17))
+        guarded = step(*args, applied=-V_MAX, guarded=True)
+        assert step_reward(guarded, CONFIG) == reward(*args, CONFIG)
+
+
+def test_tracking_steepens_the_position_term_near_x_ref():
+    config = option("tracking")
+    # 1 cm beside x_ref: p = ½ (1 - 0.01/0.4) + ½ exp(-0.01/0.02) = 0.4875 + 0.30327.
+    p = 0.4875 + 0.5 * math.exp(-0.5)
+    value, region = step_reward(step(x=0.01), config)
+    assert region is Region.A
+    assert value == pytest.approx(0.25 * (3 + 3 * p - 2) * SCALE)
+    assert SCALE - value == pytest.approx(0.1569 * SCALE, abs=1e-4)  # the report's: 0.019
+    assert step_reward(step(), config) == (pytest.approx(SCALE), Region.A)
+    # Far away both shapes reach 0: A's range [-(1-γ)/2, (1-γ)] holds.
+    assert step_reward(step(x=-0.2, x_ref=0.2, omega=W_SAFE), config)[0] == pytest.approx(
+        -SCALE / 2
+    )
+    # B and C are the report's.
+    for state in (step(theta=2.0), step(v=0.9)):
+        assert step_reward(state, config) == step_reward(state, CONFIG)
+
+
+def test_tracking_keeps_a_slope_near_x_ref_that_the_report_lacks():
+    def slope(config, x):
+        dx = 1e-6
+        return (step_reward(step(x=x + dx), config)[0] - step_reward(step(x=x), config)[0]) / dx
+
+    for x in (0.002, 0.01, 0.02):  # within σ_x
+        assert slope(option("tracking"), x) < 3 * slope(CONFIG, x) < 0  # > 3× as steep
+    assert slope(CONFIG, 0.002) == pytest.approx(-0.75 / (2 * X_MAX) * SCALE)
+
+
+def test_guarded_penalises_safeguard_activity():
+    config = option("guarded")
+    free = step(theta=2.0)
+    assert step_reward(free, config) == step_reward(free, CONFIG)
+    value, region = step_reward(step(theta=2.0, applied=-V_MAX, guarded=True), config)
+    assert region is Region.B
+    assert value == pytest.approx(0.25 * SCALE * (math.cos(2.0) - 3) - 0.5 * SCALE)
+    heavier = option("guarded", guard_penalty=2.0)
+    assert step_reward(step(applied=0.0, guarded=True), heavier)[0] == pytest.approx(-SCALE)
+
+
+def test_guard_gap_penalises_the_override_by_its_size():
+    config = option("guard_gap")
+    # The agent asks +v_max, the position safeguard drives -v_max: the gap is 2 v_max, all of κ.
+    value, _ = step_reward(step(v=V_MAX, applied=-V_MAX, guarded=True), config)
+    assert value == pytest.approx(SCALE - 0.5 * SCALE)
+    # The ω safeguard nulls a quarter-speed command: gap v_max/4, an eighth of κ (1-γ).
+    value, _ = step_reward(step(v=V_MAX / 4, applied=0.0, guarded=True), config)
+    assert value == pytest.approx(SCALE - 0.5 * SCALE / 8)
+    # Clipping alone is region C's business, not the gap's; agreeing with the safeguard is free.
+    assert step_reward(step(v=0.9), config) == step_reward(step(v=0.9), CONFIG)
+    assert step_reward(step(v=-V_MAX, applied=-V_MAX, guarded=True), config)[0] == SCALE
+
+
+def test_guarded_tracking_is_tracking_less_the_activity_penalty():
+    config = option("guarded_tracking")
+    state = step(x=0.01, applied=0.0, guarded=True)
+    tracking = step_reward(state, option("tracking"))[0]
+    assert step_reward(state, config)[0] == pytest.approx(tracking - 0.5 * SCALE)
+
+
+def test_an_unknown_reward_names_the_known_ones():
+    with pytest.raises(ValueError, match="unknown reward 'best'; known: report, tracking"):
+        ControlConfig(reward="best")
+    assert set(REWARDS) == {"report", "tracking", "guarded", "guard_gap", "guarded_tracking"}

@@ -372,6 +372,9 @@ def test_an_override_of_the_wrong_type_is_refused(config, text, message):
         (["--faults", "drop=0.01"], "--faults needs --link can"),
         (["--faults", "drop=2"], "Faults.drop is a probability"),
         (["--link", "direct", "--realtime"], "--realtime needs --link can"),
+        (["--control", "reward=best"], "argument --control: unknown reward 'best'; known: report"),
+        (["--control", "gamma=0.9"], "ControlConfig.gamma is set by --agent gamma=VALUE"),
+        (["--control", "safeguards=2"], "ControlConfig.safeguards must be bool, got '2'"),
     ],
 )
 def test_override_options_refuse_with_a_parser_error(args, message, capsys, tmp_path):
@@ -381,6 +384,19 @@ def test_override_options_refuse_with_a_parser_error(args, message, capsys, tmp_
         train.main([*args, "--out", str(tmp_path / "never"), *SHORT])
     assert exit_.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "never").exists()
+
+
+def test_the_control_options_reach_the_run_and_its_config(tmp_path):
+    parser = train.build_parser()
+    options = ["--control", "reward=guarded", "--control", "safeguards=false"]
+    args = parser.parse_args([*options, "--agent", "gamma=0.9"])
+    control = train.control_config(parser, args)
+    assert control == ControlConfig(reward="guarded", safeguards=False, gamma=0.9)
+    out = tmp_path / "run"
+    train.main([*options, "--out", str(out), *SHORT, "--minutes", "0.02", "--eval-every", "1"])
+    saved = train.read_config(out)["control"]
+    assert saved == ControlConfig(reward="guarded", safeguards=False)
+    assert saved.reward == json.loads((out / "config.json").read_text())["control"]["reward"]
 
 
 def test_the_allowed_fields_leave_out_what_the_trainer_sets():

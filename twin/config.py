@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from twin.reward import REWARDS
+
 
 @dataclass(frozen=True)
 class ControlConfig:
@@ -30,15 +32,33 @@ class ControlConfig:
     # Not in the table: encoder resolutions (0 = ideal). 0.1 mm on the rail; 4096 counts/rev.
     x_resolution_m: float = 1e-4
     theta_resolution_rad: float = 2 * math.pi / 4096
+    # Not in the report: the reward, by name (twin.reward.REWARDS); "report" is the report's.
+    reward: str = "report"
+    # κ, the weight of the safeguard penalty of the "guarded" rewards, in units of (1 - γ).
+    guard_penalty: float = 0.5
+    # σ_x, the length scale of the "tracking" rewards' position term (twin.reward) [m].
+    tracking_scale_m: float = 0.02
+    # Not in the report: False disables both safeguards (the hard limit |x| > x_max stays),
+    # to see whether a controller needs them.
+    safeguards: bool = True
 
     def __post_init__(self) -> None:
+        if self.reward not in REWARDS:
+            raise ValueError(
+                f"unknown reward {self.reward!r}; known: {', '.join(REWARDS)} (twin.reward)"
+            )
+        if not isinstance(self.safeguards, bool):
+            raise ValueError(f"ControlConfig.safeguards must be a bool, got {self.safeguards!r}")
         for field in fields(self):
             value = getattr(self, field.name)
+            if field.name in ("reward", "safeguards"):
+                continue
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ValueError(
                     f"ControlConfig.{field.name} must be finite and >= 0, got {value!r}"
                 )
-        for name in ("f_s_hz", "x_max_m", "v_max_m_s", "omega_safe_plus_rad_s", "pll_f0_hz"):
+        positive = ("f_s_hz", "x_max_m", "v_max_m_s", "omega_safe_plus_rad_s", "pll_f0_hz")
+        for name in (*positive, "tracking_scale_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"ControlConfig.{name} must be > 0")
         if not self.x_safe_m < self.x_max_m:

@@ -1,8 +1,9 @@
 """Command-line overrides of a frozen configuration dataclass: ``--option FIELD=VALUE``.
 
-VALUE is parsed to the field's annotated type (bool, int, float, ``X | None``, ``tuple[int,
-...]``, a ``Literal``'s choices), so that a typo is an error at the command line, not a
-wrong-typed field deep in a run. The trainer's ``--agent``, ``--ecd`` and ``--dsp`` use it.
+VALUE is parsed to the field's annotated type (bool, int, float, str, ``X | None``,
+``tuple[int, ...]``, a ``Literal``'s choices), so that a typo is an error at the command line,
+not a wrong-typed field deep in a run. The trainer's ``--agent``, ``--control``, ``--ecd`` and
+``--dsp`` use it.
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ _WORDS = {"none": None, "null": None, "true": True, "false": False}  # VALUEs in
 def parse(config: type, option: str, set_by: Mapping[str, str], text: str) -> tuple[str, object]:
     """``FIELD=VALUE`` of ``option`` for the dataclass ``config``, VALUE parsed to FIELD's type.
 
-    VALUE is JSON (numbers, lists) or a word: none/null, true/false (any case), or one of a
-    ``Literal``'s strings. Fields in ``set_by`` are refused with what sets them, since the
-    trainer would overwrite them; an unknown field is refused with the allowed ones.
+    VALUE is JSON (numbers, lists) or a word: none/null, true/false (any case), or text (one
+    of a ``Literal``'s strings, or a ``str`` field's value). Fields in ``set_by`` are refused
+    with what sets them, since the trainer would overwrite them; an unknown field is refused
+    with the allowed ones.
     """
     name, sep, raw = text.partition("=")
     if not sep:
@@ -49,7 +51,8 @@ def parse(config: type, option: str, set_by: Mapping[str, str], text: str) -> tu
 
 
 def _parsed(raw: str) -> object:
-    """VALUE as a word of ``_WORDS``, as JSON, or else as the text itself (a Literal's choice)."""
+    """VALUE as a word of ``_WORDS``, as JSON, or else as the text itself (a Literal's choice,
+    a str)."""
     if raw.lower() in _WORDS:
         return _WORDS[raw.lower()]
     try:
@@ -77,6 +80,9 @@ def _as_type(hint, value: object) -> object:
     elif hint is float:
         if type(value) in (int, float):
             return float(value)
+    elif hint is str:
+        if isinstance(value, str):
+            return value
     raise ValueError(f"{value!r} is not {hint}")
 
 

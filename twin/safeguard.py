@@ -2,7 +2,9 @@
 
 Each takes the agent's speed command and the measurements of step k and either passes the
 command through or overrides it, reporting whether it is active. The position safeguard wins
-when both are active: it protects the hardware (the hard shutdown at |x| > x_max).
+when both are active: it protects the hardware (the hard shutdown at |x| > x_max). With
+``ControlConfig.safeguards`` False neither acts (the command is only clipped): a trial then
+shows whether a controller needs them; the hard shutdown stays.
 """
 
 from __future__ import annotations
@@ -72,12 +74,14 @@ class AngularSpeedSafeguard:
 
 
 class Safeguards:
-    """Both safeguards in front of the servo: the agent's command in, the applied command out."""
+    """Both safeguards in front of the servo: the agent's command in, the applied command out
+    (or only clipped, if ``config.safeguards`` is False)."""
 
     def __init__(self, config: ControlConfig):
         self.position = PositionSafeguard(config)
         self.angular_speed = AngularSpeedSafeguard(config)
         self.v_max_m_s = config.v_max_m_s
+        self.enabled = config.safeguards
 
     def reset(self) -> None:
         self.position.reset()
@@ -87,13 +91,16 @@ class Safeguards:
         self, v_star_m_s: float, x_m: float, omega_hat_rad_s: float
     ) -> tuple[float, Safeguard]:
         """The applied command (clipped to ±v_max) and the safeguard that set it."""
+        clipped = min(max(v_star_m_s, -self.v_max_m_s), self.v_max_m_s)
+        if not self.enabled:
+            return clipped, Safeguard.NONE
         position_override = self.position(x_m, v_star_m_s)
         speed_override = self.angular_speed(omega_hat_rad_s)
         if position_override is not None:
             return position_override, Safeguard.POSITION
         if speed_override is not None:
             return speed_override, Safeguard.ANGULAR_SPEED
-        return min(max(v_star_m_s, -self.v_max_m_s), self.v_max_m_s), Safeguard.NONE
+        return clipped, Safeguard.NONE
 
 
 def count_activations(active: np.ndarray) -> int:

@@ -4,7 +4,9 @@ One control step k (T_s = 20 ms): the agent's action a_k is the normalised speed
 v*_k = a_k v_max (any real value is accepted); the safeguards turn it into the applied command
 (clipped to ±v_max at the servo); the physics runs T_s; the encoders measure x_{k+1}, θ_{k+1}
 and the PLLs update v̂, ω̂. The reward r_{k+1} is the report's, evaluated as printed on the
-agent's command v*_k and the measurements of step k (those the action was chosen on).
+agent's command v*_k and the measurements of step k (those the action was chosen on); the
+reward options of ``ControlConfig.reward`` (twin.reward) also see what the safeguards made of
+v*_k.
 
 Choices the report leaves open:
 - v*_{k-1} in the observation is the *applied* command of the previous step (after safeguards
@@ -31,7 +33,7 @@ from twin.cli import InputError
 from twin.config import ControlConfig
 from twin.estimators import PLL, PhaseDetectorPLL
 from twin.physics import RigPhysics
-from twin.reward import Region, reward
+from twin.reward import Region, StepInputs, step_reward
 from twin.safeguard import Safeguard, Safeguards
 from twin.sensors import Encoders
 
@@ -109,17 +111,19 @@ class SwingUp(base.Task):
             raise ValueError(f"action must be a finite normalised speed command, got {a}")
         c = self.config
         v_star_m_s = a * c.v_max_m_s
-        self.last_reward, self.region = reward(
+        self.v_star_applied_m_s, self.active_safeguard = self.safeguards.apply(
+            v_star_m_s, self.x_measured_m, self.omega_pll.speed
+        )
+        step = StepInputs(
             v_star_m_s,
             self.theta_measured_rad,
             self.omega_pll.speed,
             self.x_measured_m,
             self.x_ref_m,
-            c,
+            self.v_star_applied_m_s,
+            self.active_safeguard != Safeguard.NONE,
         )
-        self.v_star_applied_m_s, self.active_safeguard = self.safeguards.apply(
-            v_star_m_s, self.x_measured_m, self.omega_pll.speed
-        )
+        self.last_reward, self.region = step_reward(step, c)
         self.a = a
         physics.set_speed_command(self.v_star_applied_m_s)
 

@@ -65,6 +65,8 @@ ARCHITECTURE = ("actor_hidden", "critic_hidden", "leaky_alpha", "actor_output_bo
 #: The checkpoints --init-from reads.
 START_KINDS = (checkpoint.ACTOR, checkpoint.AGENT, checkpoint.TRAINING_STATE)
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
+#: The reward's γ (its scale 1 - γ) is the agent's discount.
+CONTROL_SET_BY = {"gamma": "--agent gamma=VALUE (the reward's γ is the agent's)"}
 EPILOG = f"""exit status:
   0  the run is done
   2  a mistake in the command or in a file it names (one line "error: ...")
@@ -141,6 +143,13 @@ def build_parser() -> argparse.ArgumentParser:
         f"×{FINE_TUNING_LR_SCALE:g} (the critic's if it was loaded) unless --agent sets them",
     )
     overrides.add_option(parser, "--agent", DDPGConfig, AGENT_SET_BY, "actor_output_bound=none")
+    overrides.add_option(
+        parser,
+        "--control",
+        ControlConfig,
+        CONTROL_SET_BY,
+        "reward=guarded (twin.reward.REWARDS) or safeguards=false",
+    )
     parser.add_argument(
         "--link",
         choices=("direct", "can"),
@@ -157,6 +166,19 @@ def build_parser() -> argparse.ArgumentParser:
     overrides.add_option(parser, "--faults", Faults, {}, "drop=0.01 (both nodes)", with_can)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
+
+
+def control_config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> ControlConfig:
+    """A new run's ControlConfig: the report's, with ``--control`` overrides and the agent's γ;
+    a field out of range (an unknown reward) is ``parser``'s error."""
+    fields = dict(args.control)
+    agent_fields = dict(args.agent)
+    if "gamma" in agent_fields:
+        fields["gamma"] = agent_fields["gamma"]
+    try:
+        return ControlConfig(**fields)
+    except ValueError as error:
+        parser.error(f"argument --control: {error}")
 
 
 def configs(parser: argparse.ArgumentParser, args: argparse.Namespace, control: ControlConfig):
@@ -281,7 +303,7 @@ def main(argv: list[str] | None = None) -> Path:
             out = args.resume
             trainer = _resumed(out, realtime=args.realtime, made_by=made_by)
         else:
-            control = ControlConfig()
+            control = control_config(parser, args)
             config, agent_config, link = configs(parser, args, control)
             out = args.out or timestamped_output(Path(config.model).stem, f"seed{config.seed}")
             source = _source(
