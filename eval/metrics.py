@@ -1,5 +1,7 @@
 """Metrics of one trial from hanging rest, each defined here precisely (and in the README).
 
+x_ref is the trial's own series (``Trial.x_ref_m``: a constant, or a schedule's steps).
+
 - ``swing_up_time_s``, ``held``: see ``twin.trial.swing_up_time_s`` (|θ| < 0.2 rad from then on
   for 10 s, or to the end of the trial; held if the 10 s were reached).
 - ``time_to_x_ref_s``: the first instant at or after the swing-up from which |x − x_ref| ≤ 2 cm
@@ -10,6 +12,12 @@
 - ``peak_abs_x_m``: the largest |x| of the trial; ``hard_limit_hits``: 1 if the trial ended at
   |x| > x_max, else 0.
 - ``region_share``: the share of steps rewarded in each region C, B, A.
+- ``x_ref_steps``: per step of x_ref during the trial (a change of its value, at t_s), over
+  the stretch until the next step or the trial's end: ``from_m``, ``to_m``;
+  ``settling_time_s``, the time after the step from which |x − x_ref| ≤ 1 cm to the
+  stretch's end (None if x is outside at its end); ``overshoot_m``, how far x went past the
+  new x_ref in the step's direction (≥ 0), and ``overshoot_percent`` of the step's size;
+  ``pole_up``, whether |θ| < 0.2 rad held throughout the stretch.
 """
 
 from __future__ import annotations
@@ -21,9 +29,11 @@ from twin.safeguard import Safeguard, count_activations
 from twin.trial import UPRIGHT_RAD, Trial, swing_up_time_s
 
 X_REF_BAND_M = 0.02
+#: The band around a step's new x_ref that its settling time is measured to [m].
+STEP_BAND_M = 0.01
 
 
-def trial_metrics(trial: Trial, x_ref_m: float = 0.0) -> dict:
+def trial_metrics(trial: Trial) -> dict:
     """The metrics above for ``trial``, as plain JSON-able values."""
     dt_s = float(trial.t_s[1] - trial.t_s[0]) if len(trial.t_s) > 1 else 0.0
     swing_up_s, held = swing_up_time_s(trial.t_s, trial.theta_rad)
@@ -49,17 +59,47 @@ def trial_metrics(trial: Trial, x_ref_m: float = 0.0) -> dict:
             r.name: float(np.mean(trial.region[steps] == r)) if len(safeguard) else 0.0
             for r in Region
         },
+        "x_ref_steps": x_ref_steps(trial),
     }
     if swing_up_s is None:
         return metrics
     start = int(np.searchsorted(trial.t_s, swing_up_s))
     fallen = np.flatnonzero(np.abs(trial.theta_rad[start:]) >= UPRIGHT_RAD)
     stop = start + (fallen[0] if len(fallen) else len(trial.t_s) - start)
-    x_error = trial.x_m[start:stop] - x_ref_m
+    x_error = trial.x_m[start:stop] - trial.x_ref_m[start:stop]
     metrics["rms_x_error_m"] = float(np.sqrt(np.mean(x_error**2)))
     metrics["rms_theta_rad"] = float(np.sqrt(np.mean(trial.theta_rad[start:stop] ** 2)))
-    outside = np.flatnonzero(np.abs(trial.x_m[start:] - x_ref_m) > X_REF_BAND_M)
+    outside = np.flatnonzero(np.abs(trial.x_m[start:] - trial.x_ref_m[start:]) > X_REF_BAND_M)
     settle = start + (outside[-1] + 1 if len(outside) else 0)
     if settle < len(trial.t_s):
         metrics["time_to_x_ref_s"] = float(trial.t_s[settle])
     return metrics
+
+
+def x_ref_steps(trial: Trial) -> list[dict]:
+    """The metrics of each step of x_ref in ``trial`` (``x_ref_steps`` above)."""
+    x_ref = trial.x_ref_m
+    starts = np.flatnonzero(np.diff(x_ref) != 0) + 1
+    ends = np.append(starts, len(x_ref))[1:]
+    steps = []
+    for start, end in zip(starts, ends, strict=True):
+        before, after = float(x_ref[start - 1]), float(x_ref[start])
+        error = trial.x_m[start:end] - after
+        outside = np.flatnonzero(np.abs(error) > STEP_BAND_M)
+        settled = not len(outside) or outside[-1] < len(error) - 1
+        settle = start + (outside[-1] + 1 if len(outside) else 0)
+        overshoot_m = max(float(np.max(error * np.sign(after - before))), 0.0)
+        steps.append(
+            {
+                "t_s": float(trial.t_s[start]),
+                "from_m": before,
+                "to_m": after,
+                "settling_time_s": (
+                    float(trial.t_s[settle] - trial.t_s[start]) if settled else None
+                ),
+                "overshoot_m": overshoot_m,
+                "overshoot_percent": 100 * overshoot_m / abs(after - before),
+                "pole_up": bool(np.all(np.abs(trial.theta_rad[start:end]) < UPRIGHT_RAD)),
+            }
+        )
+    return steps

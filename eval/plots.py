@@ -13,10 +13,12 @@ from twin.wrap import break_at_wrap
 
 
 def plot_trial(trial: Trial, path: Path, title: str, swing_up_time_s: float | None) -> None:
-    """x, θ, v* and safeguard activity over time, like the report's Fig. timeseries."""
+    """x (and x_ref), θ, v* and safeguard activity over time, like the report's Fig.
+    timeseries."""
     fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True)
     t = trial.t_s
     axes[0].plot(t, trial.x_m, label="x")
+    axes[0].step(t, trial.x_ref_m, where="post", color="tab:cyan", label="x_ref")
     axes[0].axhline(0.17, color="orange", linestyle=":", label="±x_safe")
     axes[0].axhline(-0.17, color="orange", linestyle=":")
     axes[0].set_ylabel("x [m]")

@@ -11,7 +11,7 @@ from twin.trial import Trial
 DT_S = 0.02
 
 
-def make_trial(theta, x, safeguard=None, region=None, hard_limit_hit=False):
+def make_trial(theta, x, safeguard=None, region=None, hard_limit_hit=False, x_ref=0.0):
     n = len(theta)
     zeros = np.zeros(n)
     return Trial(
@@ -25,6 +25,7 @@ def make_trial(theta, x, safeguard=None, region=None, hard_limit_hit=False):
         reward=zeros,
         region=np.full(n, Region.B) if region is None else region,
         safeguard=np.zeros(n) if safeguard is None else safeguard,
+        x_ref_m=np.broadcast_to(np.asarray(x_ref, dtype=float), (n,)),
         hard_limit_hit=hard_limit_hit,
     )
 
@@ -34,7 +35,7 @@ def test_swing_up_settling_and_rms_while_held():
     t = np.arange(n) * DT_S
     theta = np.where(t < 4.0, 3.0, 0.05)
     x = np.where(t < 9.0, 0.05, 0.01)  # 5 cm off until 9 s, then within the 2 cm band
-    m = trial_metrics(make_trial(theta, x), x_ref_m=0.0)
+    m = trial_metrics(make_trial(theta, x))
     assert m["swing_up_time_s"] == pytest.approx(4.0) and m["held"]
     assert m["time_to_x_ref_s"] == pytest.approx(9.0)
     assert m["rms_theta_rad"] == pytest.approx(0.05)
@@ -66,6 +67,31 @@ def test_safeguard_counts_times_and_region_shares():
 
 def test_a_cart_that_never_settles_has_no_time_to_x_ref():
     t = np.arange(501) * DT_S
-    m = trial_metrics(make_trial(np.full(501, 0.0), 0.05 * np.sin(t)), x_ref_m=0.0)
+    m = trial_metrics(make_trial(np.full(501, 0.0), 0.05 * np.sin(t)))
     assert m["swing_up_time_s"] == 0.0
     assert m["time_to_x_ref_s"] is None
+
+
+def test_x_ref_steps_settling_overshoot_and_pole():
+    t = np.arange(1001) * DT_S  # 20 s, upright throughout but for a dip at 15 s
+    x_ref = np.select([t < 8.0, t < 14.0], [0.0, 0.1], -0.1)
+    # After 8 s: x rises to 0.12 (2 cm past 0.1) at 9 s, back within 1 cm from 10 s on.
+    x = np.interp(t, [0, 8, 9, 10, 14, 16, 20], [0, 0, 0.12, 0.105, 0.1, -0.13, -0.13])
+    theta = np.where((t > 15) & (t < 15.2), 0.3, 0.05)
+    m = trial_metrics(make_trial(theta, x, x_ref=x_ref))
+    first, second = m["x_ref_steps"]
+    assert first["t_s"] == pytest.approx(8.0) and (first["from_m"], first["to_m"]) == (0.0, 0.1)
+    # 0.12 -> 0.105 over 9..10 s: within 1 cm (≤ 0.11) from 9 + 2/3 s on.
+    assert first["settling_time_s"] == pytest.approx(1 + 2 / 3, abs=DT_S)
+    assert first["overshoot_m"] == pytest.approx(0.02)
+    assert first["overshoot_percent"] == pytest.approx(20.0)
+    assert first["pole_up"]
+    # Down by 0.2 m to -0.1: x ends 3 cm below, past it, never within 1 cm: not settled.
+    assert second["settling_time_s"] is None
+    assert second["overshoot_m"] == pytest.approx(0.03)
+    assert second["overshoot_percent"] == pytest.approx(15.0)
+    assert not second["pole_up"]
+    # The RMS follows the steps of x_ref, over the upright stretch (to the dip at 15 s).
+    upright = t <= 15.0
+    assert m["rms_x_error_m"] == pytest.approx(np.sqrt(np.mean((x - x_ref)[upright] ** 2)))
+    assert trial_metrics(make_trial(theta, x))["x_ref_steps"] == []

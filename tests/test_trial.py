@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import twin
+from twin import training_log
 from twin.snapshot import get_env_state, set_env_state
 from twin.trial import HOLD_S, BringDown, run_trial, swing_up_time_s
 
@@ -69,3 +70,13 @@ def test_bring_down_fires_after_an_unbroken_upright_stretch():
     assert bring_down.upright_steps == 0
     never = BringDown(after_s=0.0, dt_s=0.02)
     assert not any(never(observation(0.0)) for _ in range(10_000))
+
+
+def test_a_checkpoints_trial_without_x_ref_reads_back_at_x_ref_0():
+    env = twin.make_env("short_rod", time_limit_s=float("inf"))
+    trial = run_trial(env, lambda o: np.zeros(1), 0.2)
+    entry = {"series": trial, "hard_limit_hit": False}
+    old = training_log.trial_array(entry)[:-1]  # as written before trials recorded x_ref
+    restored = training_log.trial_from_array(old, entry)
+    np.testing.assert_array_equal(restored.x_m, trial.x_m)
+    np.testing.assert_array_equal(restored.x_ref_m, np.zeros_like(trial.t_s))

@@ -12,6 +12,7 @@ from twin.cli import InputError
 from twin.config import ControlConfig
 from twin.physics import RigPhysics
 from twin.task import SwingUp
+from twin.x_ref import XRefSchedule
 
 
 def make_physics(model: str | Path = "long_rod", **model_params: float) -> RigPhysics:
@@ -25,14 +26,15 @@ def make_env(
     seed: int | None = None,
     config: ControlConfig = ControlConfig(),
     time_limit_s: float = 20.0,
-    x_ref_m: float = 0.0,
+    x_ref_m: float | XRefSchedule = 0.0,
     randomize_initial_state: bool = False,
     model_params: dict[str, float] | None = None,
 ) -> control.Environment:
     """The swing-up environment at the control step T_s = 1/f_s (20 ms).
 
     ``time_limit_s=float("inf")`` gives the continuing mode of training on the rig: the episode
-    ends only at the hard shutdown |x| > x_max.
+    ends only at the hard shutdown |x| > x_max. ``x_ref_m`` is a constant or a schedule of
+    steps (twin.x_ref).
     """
     physics = make_physics(model, **(model_params or {}))
     task = SwingUp(

@@ -34,6 +34,7 @@ class Quantity:
 
 
 X = Quantity("x", "m", (31, 119, 180))
+X_REF = Quantity("x_ref", "m", (174, 199, 232))
 THETA = Quantity("θ", "rad", (214, 39, 40))
 THETA_FROM_HANGING = Quantity("θ − π", "rad", (214, 39, 40))
 V_HAT = Quantity("v̂", "m/s", (44, 160, 44))
@@ -57,11 +58,13 @@ TRIAL_QUANTITIES = {
     "reward": REWARD,
     "region": REGION,
     "safeguard": SAFEGUARD,
+    "x_ref_m": X_REF,
 }
-#: How the trial tab arranges them: the state, then the command and what it earned.
+#: How the trial tab arranges them, a view per group: the state (x beside its reference),
+#: then the command and what it earned.
 _TRIAL_COLUMNS = (
-    ("x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s"),
-    ("a", "v_star_applied_m_s", "reward", "region", "safeguard"),
+    (("x_m", "x_ref_m"), ("theta_rad",), ("v_hat_m_s",), ("omega_hat_rad_s",)),
+    (("a",), ("v_star_applied_m_s",), ("reward",), ("region",), ("safeguard",)),
 )
 
 
@@ -149,19 +152,16 @@ def rig_view(origin: str, name: str) -> rrb.Spatial3DView:
 
 
 def trial_view(series_root: str, rig_root: str, timeline: str, name: str) -> rrb.Horizontal:
-    """A trial (``twin.recording.send_trial``): its 3D rig beside one view per series, the
-    whole trial shown."""
+    """A trial (``twin.recording.send_trial``): its 3D rig beside one view per series (x and
+    x_ref share one), the whole trial shown."""
+
+    def view(names: tuple[str, ...]) -> rrb.TimeSeriesView:
+        lines = [line(f"{series_root}/{n}", TRIAL_QUANTITIES[n]) for n in names]
+        return series_view(TRIAL_QUANTITIES[names[0]].label, lines, whole(timeline))
+
     return rrb.Horizontal(
         rig_view(rig_root, "rig"),
-        *(
-            rrb.Vertical(
-                *(
-                    quantity_view(f"{series_root}/{n}", TRIAL_QUANTITIES[n], whole(timeline))
-                    for n in column
-                )
-            )
-            for column in _TRIAL_COLUMNS
-        ),
+        *(rrb.Vertical(*(view(names) for names in column)) for column in _TRIAL_COLUMNS),
         column_shares=[3, 2, 2],
         name=name,
     )

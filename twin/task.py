@@ -14,6 +14,9 @@ Choices the report leaves open:
   plant's state, and it stays within [-1, 1] once normalised.
 - The action an agent stores is its own a_k, also when a safeguard overrides it: the
   safeguards belong to the environment (the report notes the agent learns to use them).
+- x_ref is a constant (``x_ref_m``, an attribute replay and the CAN learner set from
+  recorded frames) or a schedule (twin.x_ref.XRefSchedule), which sets x_ref_k at every step
+  from the episode's time k T_s.
 - Reaching |x| > x_max is the rig's hard shutdown: the episode ends as a truncation
   (discount 1), not a terminal state. A terminal value of 0 would exceed the value of hanging
   (region B, about -0.5 to -1), which would reward crashing into the limit.
@@ -36,6 +39,7 @@ from twin.physics import RigPhysics
 from twin.reward import Region, StepInputs, step_reward
 from twin.safeguard import Safeguard, Safeguards
 from twin.sensors import Encoders
+from twin.x_ref import XRefSchedule
 
 #: The task's state between steps (attribute paths), as ``get_state`` returns it.
 _STATE = (
@@ -65,17 +69,20 @@ class SwingUp(base.Task):
         self,
         config: ControlConfig = ControlConfig(),
         *,
-        x_ref_m: float = 0.0,
+        x_ref_m: float | XRefSchedule = 0.0,
         randomize_initial_state: bool = False,
         random=None,
     ):
-        if not abs(x_ref_m) <= config.x_safe_m:
-            raise InputError(
-                f"x_ref_m must lie within ±x_safe = ±{config.x_safe_m} m, got {x_ref_m}"
-            )
+        schedule = x_ref_m if isinstance(x_ref_m, XRefSchedule) else None
+        for value in schedule.x_m if schedule else (x_ref_m,):
+            if not abs(value) <= config.x_safe_m:
+                raise InputError(
+                    f"x_ref_m must lie within ±x_safe = ±{config.x_safe_m} m, got {value}"
+                )
         super().__init__(random=random)
         self.config = config
-        self.x_ref_m = float(x_ref_m)
+        self.x_ref_schedule = schedule
+        self.x_ref_m = schedule(0.0) if schedule else float(x_ref_m)
         self.randomize_initial_state = randomize_initial_state
         self.encoders = Encoders(config.x_resolution_m, config.theta_resolution_rad)
         self.v_pll = PLL(config.pll_f0_hz, config.pll_d, config.dt_s)
@@ -103,6 +110,8 @@ class SwingUp(base.Task):
         self.v_star_applied_m_s = 0.0
         self.active_safeguard = Safeguard.NONE
         self.last_reward, self.region = 0.0, Region.B
+        if self.x_ref_schedule is not None:
+            self.x_ref_m = self.x_ref_schedule(0.0)
         super().initialize_episode(physics)
 
     def before_step(self, action, physics: RigPhysics) -> None:
@@ -133,6 +142,9 @@ class SwingUp(base.Task):
         )
         self.v_pll.update(self.x_measured_m)
         self.omega_pll.update(self.theta_measured_rad)
+        if self.x_ref_schedule is not None:  # x_ref_{k+1} at t = (k+1) T_s; a step's time on
+            k = round(physics.time() / self.config.dt_s)  # the grid holds despite rounding
+            self.x_ref_m = self.x_ref_schedule(k * self.config.dt_s + 1e-9)
 
     def features(self) -> np.ndarray:
         """The report's observation o_k (eq. obs_design), ω_max = ω_safe+."""
@@ -165,6 +177,7 @@ class SwingUp(base.Task):
             measured=np.array([self.x_measured_m, self.theta_measured_rad]),
             estimates=np.array([self.v_pll.speed, self.omega_pll.speed]),
             command=np.array([self.a, self.v_star_applied_m_s]),
+            x_ref=np.array(self.x_ref_m),
             safeguard=np.array(int(self.active_safeguard)),
             region=np.array(int(self.region)),
         )

@@ -137,6 +137,10 @@ def trial_array(entry: dict) -> np.ndarray:
 
 
 def trial_from_array(array: np.ndarray, entry: dict) -> Trial:
+    """A trial as ``trial_array`` stacked it; one of a checkpoint written before trials
+    recorded x_ref (the last series) gets the trainer's x_ref, 0."""
+    if len(array) == len(Trial.SERIES) - 1:
+        array = np.concatenate([array, np.zeros((1, array.shape[1]))])
     return Trial(*array, hard_limit_hit=entry["hard_limit_hit"])
 
 

@@ -33,10 +33,11 @@ class Trial:
     reward: np.ndarray  # r_k (NaN at k = 0)
     region: np.ndarray
     safeguard: np.ndarray
+    x_ref_m: np.ndarray  # the cart's reference x_ref_k (a constant, or a schedule's steps)
     hard_limit_hit: bool
 
     SERIES = ("t_s", "x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s", "a", "v_star_applied_m_s")
-    SERIES += ("reward", "region", "safeguard")
+    SERIES += ("reward", "region", "safeguard", "x_ref_m")
 
 
 def run_trial(env, policy: Policy, seconds: float) -> Trial:
@@ -62,7 +63,19 @@ def _row(step, t_s: float) -> list[float]:
     reward = np.nan if step.reward is None else step.reward
     a = np.nan if step.first() else a
     estimates = o["estimates"]
-    return [t_s, x_m, theta_rad, *estimates, a, v_star_applied, reward, o["region"], o["safeguard"]]
+    region, safeguard = o["region"], o["safeguard"]
+    return [
+        t_s,
+        x_m,
+        theta_rad,
+        *estimates,
+        a,
+        v_star_applied,
+        reward,
+        region,
+        safeguard,
+        o["x_ref"],
+    ]
 
 
 def swing_up_time_s(t_s: np.ndarray, theta_rad: np.ndarray) -> tuple[float | None, bool]:

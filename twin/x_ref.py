@@ -1,0 +1,68 @@
+"""x_ref as a command over time: a schedule of steps, "t:x,t:x,…" at the command line.
+
+The report's x_ref is "specified externally" (section Observation Design); a schedule makes it
+a command at run time: x_ref(t) is the value of the last step at or before t, held until the
+next. The first step is at t = 0 (the value the trial starts with).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class XRefSchedule:
+    """Steps (t_i [s], x_i [m]): x_ref = x_i from t_i on; t_0 = 0, times strictly ascending."""
+
+    times_s: tuple[float, ...]
+    x_m: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.times_s) != len(self.x_m) or not self.times_s:
+            raise ValueError("an x_ref schedule needs one value per step, at least one step")
+        if not all(math.isfinite(v) for v in (*self.times_s, *self.x_m)):
+            raise ValueError("an x_ref schedule's times and positions must be finite")
+        if self.times_s[0] != 0:
+            raise ValueError(f"an x_ref schedule starts at t = 0, not {self.times_s[0]:g} s")
+        if np.any(np.diff(self.times_s) <= 0):
+            raise ValueError(f"an x_ref schedule's times must ascend, got {self.times_s}")
+
+    @classmethod
+    def constant(cls, x_m: float) -> XRefSchedule:
+        return cls((0.0,), (float(x_m),))
+
+    @classmethod
+    def parse(cls, text: str) -> XRefSchedule:
+        """ "t:x,t:x,…" (seconds, metres); ValueError naming what is wrong."""
+        times, positions = [], []
+        for item in text.split(","):
+            t_text, sep, x_text = item.partition(":")
+            try:
+                if not sep:
+                    raise ValueError
+                times.append(float(t_text))
+                positions.append(float(x_text))
+            except ValueError:
+                raise ValueError(
+                    f"expected steps TIME_S:X_M separated by commas (e.g. 0:0,8:0.1), "
+                    f"got {item!r} in {text!r}"
+                ) from None
+        return cls(tuple(times), tuple(positions))
+
+    def __call__(self, t_s: float | np.ndarray) -> float | np.ndarray:
+        """x_ref at time ``t_s`` (≥ 0), or at each of an array of times."""
+        index = np.searchsorted(self.times_s, t_s, side="right") - 1
+        values = np.asarray(self.x_m)[index]
+        return float(values) if np.ndim(values) == 0 else values
+
+
+def schedule_argument(text: str) -> XRefSchedule:
+    """An argparse ``type=``: an x_ref schedule, or the parser's error saying what is allowed."""
+    try:
+        return XRefSchedule.parse(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
