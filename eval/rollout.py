@@ -40,12 +40,11 @@ def rollout(
     *,
     seconds: float = 20.0,
     x_ref_m: float | XRefSchedule = 0.0,
-    safeguards: bool = True,
+    control: ControlConfig = ControlConfig(),
 ) -> tuple[Trial, dict]:
-    """One noise-free trial of ``policy`` on ``model`` (x_ref a constant or a schedule; with
-    or without the safeguards) and its metrics."""
-    config = ControlConfig(safeguards=safeguards)
-    env = twin.make_env(model, config=config, time_limit_s=float("inf"), x_ref_m=x_ref_m)
+    """One noise-free trial of ``policy`` on ``model`` (x_ref a constant or a schedule; the
+    control framework ``control``, e.g. without safeguards) and its metrics."""
+    env = twin.make_env(model, config=control, time_limit_s=float("inf"), x_ref_m=x_ref_m)
     trial = run_trial(env, make_policy(policy, model), seconds)
     return trial, trial_metrics(trial)
 
@@ -91,7 +90,7 @@ def main(argv: list[str] | None = None) -> dict:
             args.model,
             seconds=args.seconds,
             x_ref_m=args.x_ref if schedule is None else schedule,
-            safeguards=not args.no_safeguards,
+            control=ControlConfig(safeguards=not args.no_safeguards),
         )
         run = {"policy": str(args.policy), "model": str(args.model)}
         if schedule is None:

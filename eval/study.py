@@ -8,11 +8,21 @@ from their last checkpoint. Writes ``study.json`` (per agent: the final noise-fr
 swing-up time and whether it held, and the mean reward per simulated minute), the figure
 ``convergence.png`` (mean reward per minute with a ±1 std band, one panel per rod, like the
 report's Fig. convergence), and prints a table of successes.
+
+Besides the trainer's own final trial, the study reruns each finished agent's final actor
+(``actor.safetensors``) from hanging rest twice, with the run's ControlConfig and
+``--eval-seconds``: once with the safeguards and once without them (the hard limit stays;
+``eval.rollout``), and keeps both trials' metrics (``eval.metrics``). The table adds, per
+model, the median safeguard activations (position / ω) in the final trial and the share of
+agents that used none, the median RMS x error over the upright stretch and time to x_ref,
+and how many agents held the pole without the safeguards: does a controller need them? To
+train without them, pass ``--train-arg=--control=safeguards=false``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -22,6 +32,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from tqdm import tqdm
 
+from eval.rollout import rollout
 from twin import models, train
 from twin.cli import positive, user_errors_reported
 from twin.figures import save_figure
@@ -66,6 +77,22 @@ def check_new_runs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
         train.configs(train_parser, options, train.control_config(train_parser, options))
 
 
+def final_trials(run: Path) -> dict:
+    """The metrics of the run's final actor in a noise-free trial from hanging rest, with the
+    run's ControlConfig and trial length, with and without the safeguards."""
+    saved = train.read_config(run)
+    control, config = saved["control"], saved["train"]
+    return {
+        name: rollout(
+            run / "actor.safetensors",
+            config.model,
+            seconds=config.eval_seconds,
+            control=dataclasses.replace(control, safeguards=on),
+        )[1]
+        for name, on in (("final_trial", True), ("final_trial_without_safeguards", False))
+    }
+
+
 def summarise(run: Path) -> dict:
     lines = [json.loads(text) for text in (run / "metrics.jsonl").read_text().splitlines()]
     config = json.loads((run / "config.json").read_text())
@@ -80,24 +107,87 @@ def summarise(run: Path) -> dict:
         "minutes": [line["minute"] for line in lines],
         "mean_reward": [line["mean_reward"] for line in lines],
         "trials": [line["eval"] for line in lines if "eval" in line],
+        **final_trials(run),
     }
 
 
+def _median(values: list) -> float | None:
+    """The median of the values that are not None; None if there are none."""
+    present = [v for v in values if v is not None]
+    return float(np.median(present)) if present else None
+
+
 def success_table(agents: list[dict]) -> list[dict]:
+    """Per model: successes and the median swing-up of the trainer's final trials; from the
+    study's reruns of the final actors (``final_trials``) the median safeguard activations,
+    the share of agents that used none, the median RMS x error and time to x_ref, and the
+    agents that held without the safeguards."""
     table = []
     for model in dict.fromkeys(a["model"] for a in agents):
         runs = [a for a in agents if a["model"] == model]
         held_times = [a["swing_up_time_s"] for a in runs if a["held"]]
+        finals = [a["final_trial"] for a in runs]
+        activations = {
+            kind: [f["safeguards"][kind]["activations"] for f in finals]
+            for kind in ("position", "angular_speed")
+        }
+        unguarded = sum(not any(counts) for counts in zip(*activations.values(), strict=True))
         table.append(
             {
                 "model": model,
                 "agents": len(runs),
                 "swung_up": sum(a["swing_up_time_s"] is not None for a in runs),
                 "held": len(held_times),
-                "median_swing_up_time_s": float(np.median(held_times)) if held_times else None,
+                "median_swing_up_time_s": _median(held_times),
+                "median_safeguard_activations": {k: _median(v) for k, v in activations.items()},
+                "share_without_safeguard_use": unguarded / len(runs),
+                "median_rms_x_error_m": _median([f["rms_x_error_m"] for f in finals]),
+                "median_time_to_x_ref_s": _median([f["time_to_x_ref_s"] for f in finals]),
+                "held_without_safeguards": sum(
+                    a["final_trial_without_safeguards"]["held"] for a in runs
+                ),
             }
         )
     return table
+
+
+def _or_dash(value: float | None, scale: float = 1.0, digits: int = 2) -> str:
+    return "-" if value is None else f"{scale * value:.{digits}f}"
+
+
+#: The printed table's columns: header, and the text of a row's cell.
+_COLUMNS = (
+    ("model", lambda row: row["model"]),
+    ("agents", lambda row: str(row["agents"])),
+    ("swung up", lambda row: str(row["swung_up"])),
+    ("held", lambda row: str(row["held"])),
+    ("swing-up [s]", lambda row: _or_dash(row["median_swing_up_time_s"])),
+    (
+        "guard x/ω",
+        lambda row: "/".join(
+            _or_dash(v, digits=1) for v in row["median_safeguard_activations"].values()
+        ),
+    ),
+    ("guard-free", lambda row: f"{100 * row['share_without_safeguard_use']:.0f}%"),
+    ("RMS x [cm]", lambda row: _or_dash(row["median_rms_x_error_m"], 100, 1)),
+    ("to x_ref [s]", lambda row: _or_dash(row["median_time_to_x_ref_s"])),
+    ("held w/o guards", lambda row: str(row["held_without_safeguards"])),
+)
+
+
+def table_text(table: list[dict]) -> str:
+    """The success table as printed: medians over each model's agents (see ``success_table``)."""
+    cells = [[header for header, _ in _COLUMNS]]
+    cells += [[cell(row) for _, cell in _COLUMNS] for row in table]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(_COLUMNS))]
+    lines = [
+        "  ".join(
+            text.ljust(width) if i == 0 else text.rjust(width)
+            for i, (text, width) in enumerate(zip(row, widths, strict=True))
+        )
+        for row in cells
+    ]
+    return "\n".join(lines)
 
 
 def plot_convergence(agents: list[dict], path: Path) -> None:
@@ -157,14 +247,8 @@ def main(argv: list[str] | None = None) -> dict:
         study = {"agents": agents, "table": success_table(agents)}
         write_text_atomically(args.out / "study.json", json.dumps(study, indent=1))
         plot_convergence(agents, args.out / "convergence.png")
-    print(f"{'model':<12}{'agents':>7}{'swung up':>10}{'held':>6}{'median swing-up [s]':>21}")
-    for row in study["table"]:
-        median = row["median_swing_up_time_s"]
-        median_text = "-" if median is None else f"{median:.2f}"
-        print(
-            f"{row['model']:<12}{row['agents']:>7}{row['swung_up']:>10}{row['held']:>6}"
-            f"{median_text:>21}"
-        )
+    print(table_text(study["table"]))
+    print("medians over each model's agents; guard x/ω, RMS x, to x_ref: the final actor's trial")
     return study
 
 

@@ -76,6 +76,8 @@ def not_a_run(tmp: Path) -> None:
 #: Cases, as tuples of the fields of ``Case``.
 TRAINING_CASES = [
     ("twin.train", ["--init-from", "nobody", "--out", "{tmp}/run"], "unknown policy 'nobody'"),
+    ("twin.train", ["--control", "reward=best", "--out", "{tmp}/run"], "unknown reward 'best'"),
+    ("twin.train", ["--control", "x_safe_m=0.3", "--out", "{tmp}/run"], "must be below x_max_m"),
     (
         "twin.train",
         ["--init-from", "{tmp}/half", "--out", "{tmp}/run"],
@@ -248,6 +250,11 @@ EVALUATION_CASES = [
         "--train-arg: DDPGConfig.kappa",
     ),
     ("eval.study", ["--out", "{tmp}", "--train-arg=--bogus"], "unrecognized arguments: --bogus"),
+    (
+        "eval.study",
+        ["--out", "{tmp}", "--train-arg=--control=reward=best"],
+        "--train-arg: argument --control: unknown reward 'best'; known: report, tracking",
+    ),
     ("eval.reward_map", ["--out", "{tmp}/notes.txt/map.png"], "notes.txt", text_file),
     ("eval.bench", ["env", "--steps", "0"], "argument --steps: must be an int > 0"),
     ("eval.bench", ["train", "--model", "middle_rod"], "train: error: unknown model 'middle_rod'"),

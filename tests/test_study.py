@@ -1,0 +1,96 @@
+"""eval.study's summary of finished agents: the success table, on fabricated summaries, and
+the reruns of a final actor with and without the safeguards."""
+
+import dataclasses
+import json
+
+import pytest
+
+from agents.config import DDPGConfig
+from agents.ddpg import DDPG
+from eval import study
+from twin.config import ControlConfig
+from twin.trainer import TrainConfig
+
+
+def final(position=0, angular_speed=0, rms=None, to_x_ref=None, held=True):
+    return {
+        "held": held,
+        "safeguards": {
+            "position": {"activations": position, "active_s": 0.1 * position},
+            "angular_speed": {"activations": angular_speed, "active_s": 0.0},
+        },
+        "rms_x_error_m": rms,
+        "time_to_x_ref_s": to_x_ref,
+    }
+
+
+def agent(model, swing_up, held, trial, unguarded):
+    return {
+        "model": model,
+        "swing_up_time_s": swing_up,
+        "held": held,
+        "final_trial": trial,
+        "final_trial_without_safeguards": unguarded,
+    }
+
+
+AGENTS = [
+    agent("long_rod", 3.0, True, final(1, 0, 0.01, 9.0), final(held=False)),
+    agent("long_rod", 5.0, True, final(0, 0, 0.03, None), final(held=True)),
+    agent("long_rod", 9.0, False, final(3, 2, 0.06, None), final(held=False)),
+    agent("short_rod", None, False, final(2, 1, None, None, held=False), final(held=False)),
+]
+
+
+def test_the_table_has_medians_of_guards_tracking_and_the_unguarded_trials():
+    long_rod, short_rod = study.success_table(AGENTS)
+    assert long_rod == {
+        "model": "long_rod",
+        "agents": 3,
+        "swung_up": 3,
+        "held": 2,
+        "median_swing_up_time_s": 4.0,  # of the held ones
+        "median_safeguard_activations": {"position": 1.0, "angular_speed": 0.0},
+        "share_without_safeguard_use": pytest.approx(1 / 3),
+        "median_rms_x_error_m": 0.03,
+        "median_time_to_x_ref_s": 9.0,  # of those that reached it
+        "held_without_safeguards": 1,
+    }
+    assert short_rod["median_swing_up_time_s"] is None
+    assert short_rod["median_rms_x_error_m"] is short_rod["median_time_to_x_ref_s"] is None
+    assert short_rod["share_without_safeguard_use"] == 0.0
+    json.dumps([long_rod, short_rod])  # study.json takes it as it is
+
+
+def test_the_printed_table_has_a_column_per_figure():
+    header, long_rod, short_rod = study.table_text(study.success_table(AGENTS)).splitlines()
+    assert header.split("  ")[0].strip() == "model"
+    for name in ("swing-up [s]", "guard x/ω", "guard-free", "RMS x [cm]", "to x_ref [s]"):
+        assert name in header
+    assert long_rod.split() == ["long_rod", "3", "3", "2", "4.00", "1.0/0.0", "33%", "3.0"] + [
+        "9.00",
+        "1",
+    ]
+    assert short_rod.split()[4:] == ["-", "2.0/1.0", "0%", "-", "-", "0"]
+    assert len({len(line) for line in (header, long_rod, short_rod)}) == 1  # aligned
+
+
+def test_a_final_actor_is_rerun_with_and_without_the_safeguards(tmp_path):
+    run = tmp_path / "long_rod-seed0"
+    run.mkdir()
+    agent = DDPG(DDPGConfig(seed=4))  # an untrained actor that drives into a safeguard
+    agent.save_actor(run / "actor.safetensors")
+    config = {
+        "train": dataclasses.asdict(TrainConfig(eval_seconds=2.0)),
+        "agent": json.loads(agent.config.to_json()),
+        "control": dataclasses.asdict(ControlConfig(reward="guarded")),
+    }
+    (run / "config.json").write_text(json.dumps(config))
+    trials = study.final_trials(run)
+    guarded, unguarded = trials["final_trial"], trials["final_trial_without_safeguards"]
+    assert guarded["seconds"] == pytest.approx(2.0)
+    assert guarded["safeguards"]["position"]["activations"] == 1
+    assert guarded["hard_limit_hits"] == 0
+    assert all(v["activations"] == 0 for v in unguarded["safeguards"].values())
+    assert unguarded["hard_limit_hits"] == 1  # without it the cart ends at the hard limit
