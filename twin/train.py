@@ -11,7 +11,9 @@ rerun recordings ``train.rrd`` (per-step series, per-minute figures) and ``trial
 (the noise-free trials; ``twin.training_log``). ``--link can`` trains through the rig's CAN
 protocol instead (twin/can/README.md); its runs resume as exactly. ``--randomize BOX``
 redraws the rig from an uncertainty box (``twin.boxes``) at every restart (domain
-randomisation); ``--init-from ACTOR_OR_RUN`` fine-tunes from a prior (``initial_agent``).
+randomisation); ``--init-from ACTOR_OR_RUN`` fine-tunes from a prior (``initial_agent``);
+``--control FIELD=VALUE`` changes the control framework (``twin.ControlConfig``: a reward
+option of ``twin.reward.REWARDS``, ``safeguards=false``, a threshold).
 
 Departure from the rig, on by default (``--bring-down-after 0`` turns it off): once the pole
 has been upright for 20 s, the twin is reset to hanging rest, as a teacher would bring the
