@@ -144,3 +144,19 @@ def test_an_unknown_reward_names_the_known_ones():
     with pytest.raises(ValueError, match="unknown reward 'best'; known: report, tracking"):
         ControlConfig(reward="best")
     assert set(REWARDS) == {"report", "tracking", "guarded", "guard_gap", "guarded_tracking"}
+
+
+@pytest.mark.parametrize("name", sorted(REWARDS))
+def test_every_option_keeps_the_regions_and_their_ranges_less_its_penalty(name):
+    config, penalty = option(name), REWARDS[name].penalty is not None
+    rng = np.random.default_rng(2)
+    for _ in range(500):
+        v, theta = rng.uniform(-0.5, 0.5), rng.uniform(-math.pi, math.pi)
+        omega, x, x_ref = rng.uniform(-30, 30), rng.uniform(-0.22, 0.22), rng.uniform(-0.2, 0.2)
+        guarded = bool(rng.integers(2))
+        state = step(v, theta, omega, x, x_ref, rng.uniform(-V_MAX, V_MAX), guarded)
+        value, region = step_reward(state, config)
+        assert region is reward(v, theta, omega, x, x_ref, CONFIG)[1]
+        low, high = {Region.B: (-SCALE, -SCALE / 2), Region.A: (-SCALE / 2, SCALE)}[region]
+        low -= 0.5 * SCALE * penalty
+        assert low - 1e-12 <= value <= high + 1e-12
