@@ -76,6 +76,8 @@ def not_a_run(tmp: Path) -> None:
 #: Cases, as tuples of the fields of ``Case``.
 TRAINING_CASES = [
     ("twin.train", ["--init-from", "nobody", "--out", "{tmp}/run"], "unknown policy 'nobody'"),
+    ("twin.train", ["--control", "reward=best", "--out", "{tmp}/run"], "unknown reward 'best'"),
+    ("twin.train", ["--control", "x_safe_m=0.3", "--out", "{tmp}/run"], "must be below x_max_m"),
     (
         "twin.train",
         ["--init-from", "{tmp}/half", "--out", "{tmp}/run"],
@@ -196,6 +198,15 @@ EVALUATION_CASES = [
     ("eval.rollout", ["--policy", "long_rod", "--seconds", "x"], "--seconds"),
     ("eval.rollout", [*ROLLOUT, "--seconds", "-1"], "argument --seconds: must be a float > 0"),
     ("eval.rollout", [*ROLLOUT, "--x-ref", "0.5"], "x_ref_m must lie within ±x_safe"),
+    ("eval.rollout", [*ROLLOUT, "--x-ref-steps", "0:0,8"], "argument --x-ref-steps: expected"),
+    ("eval.rollout", [*ROLLOUT, "--x-ref-steps", "1:0.1"], "schedule starts at t = 0, not 1 s"),
+    ("eval.rollout", [*ROLLOUT, "--x-ref-steps", "0:0,2:0,1:0"], "times must ascend"),
+    ("eval.rollout", [*ROLLOUT, "--x-ref-steps", "0:0,1:0.3"], "±x_safe = ±0.17 m, got 0.3"),
+    (
+        "eval.rollout",
+        [*ROLLOUT, "--x-ref", "0.1", "--x-ref-steps", "0:0"],
+        "argument --x-ref-steps: not allowed with argument --x-ref",
+    ),
     ("eval.rollout", [*ROLLOUT, "--policy", "nobody"], "unknown policy 'nobody'; shipped"),
     ("eval.rollout", [*ROLLOUT, "--policy", "{tmp}/gone.safetensors"], "gone.safetensors"),
     ("eval.rollout", [*ROLLOUT, "--model", "middle_rod"], "unknown model 'middle_rod'"),
@@ -239,6 +250,11 @@ EVALUATION_CASES = [
         "--train-arg: DDPGConfig.kappa",
     ),
     ("eval.study", ["--out", "{tmp}", "--train-arg=--bogus"], "unrecognized arguments: --bogus"),
+    (
+        "eval.study",
+        ["--out", "{tmp}", "--train-arg=--control=reward=best"],
+        "--train-arg: argument --control: unknown reward 'best'; known: report, tracking",
+    ),
     ("eval.reward_map", ["--out", "{tmp}/notes.txt/map.png"], "notes.txt", text_file),
     ("eval.bench", ["env", "--steps", "0"], "argument --steps: must be an int > 0"),
     ("eval.bench", ["train", "--model", "middle_rod"], "train: error: unknown model 'middle_rod'"),
