@@ -16,9 +16,9 @@ class DDPGConfig:
     layer, so the actor has 2 hidden layers of 128 and the critic 4 hidden layers of 200.
     The critic sees the observation and the action concatenated at its input.
 
-    The three options after the table's values are departures from the report (None/False is
-    the report's recipe): the bounded actor output is on by default because the linear output
-    diverged in simulation (recipe-findings §2); the other two are for experiments.
+    The options after the table's values are departures from the report (None/False/1 is the
+    report's recipe): the bounded actor output is on by default because the linear output
+    diverged in simulation (recipe-findings §2); the others are for experiments.
     """
 
     obs_dim: int = 8  # dim(o), eq. obs_design
@@ -42,13 +42,14 @@ class DDPGConfig:
     actor_output_bound: float | None = 1.5  # a = bound·tanh(P y + b); None: linear (report)
     critic_grad_clip_norm: float | None = None  # max ‖∇_{w_q} J_q‖₂; None: no clipping (report)
     huber_critic_loss: bool = False  # J_q with Huber (δ = 1); False: squared errors (report)
+    updates_per_step: int = 1  # passes of the Alg.'s training part per control step (report: 1)
     seed: int = 0
 
     def __post_init__(self) -> None:
         for name in ("actor_hidden", "critic_hidden"):  # JSON gives lists
             if isinstance(getattr(self, name), list):
                 object.__setattr__(self, name, tuple(getattr(self, name)))
-        for name in ("obs_dim", "batch_size", "memory_size", "total_steps"):
+        for name in ("obs_dim", "batch_size", "memory_size", "total_steps", "updates_per_step"):
             _require(
                 self,
                 _is_int(getattr(self, name)) and getattr(self, name) > 0,

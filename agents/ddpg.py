@@ -137,6 +137,17 @@ class DDPG:
             "actor_lr": actor_lr,
         }
 
+    def train_step(self, step: int) -> tuple[np.ndarray, int]:
+        """The updates of control step ``step``: ``updates_per_step`` passes of ``update`` once
+        the memory holds a batch, none before; the sum of their (J_q, J_p), and their number."""
+        losses = np.zeros(2)
+        if len(self.memory) < self.config.batch_size:
+            return losses, 0
+        for _ in range(self.config.updates_per_step):
+            info = self.update(step)
+            losses += (info["critic_loss"], info["actor_loss"])
+        return losses, self.config.updates_per_step
+
     def save_actor(self, path: str | os.PathLike[str]) -> None:
         """The actor alone, for `agents.load_actor` (the controller needs nothing else)."""
         checkpoint.write(path, checkpoint.ACTOR, self.config, self._named("actor"))

@@ -58,11 +58,33 @@ def test_the_config_holds_the_reports_values():
         ("action_dim", 2),
         ("seed", -1),
         ("total_steps", 1.5),
+        ("updates_per_step", 0),
     ],
 )
 def test_invalid_config_values_name_the_field(field, value):
     with pytest.raises(ValueError, match=rf"DDPGConfig\.{field} must be .*got {value!r}"):
         DDPGConfig(**{field: value})
+
+
+def filled(config: DDPGConfig, transitions: int) -> DDPG:
+    agent = DDPG(config)
+    rng = np.random.default_rng(1)
+    for _ in range(transitions):
+        obs, next_obs = rng.uniform(-1, 1, (2, config.obs_dim))
+        agent.memory.add(obs, rng.uniform(-1, 1, 1), -rng.random(), next_obs)
+    return agent
+
+
+def test_a_train_step_makes_updates_per_step_updates_once_a_batch_is_in():
+    config = DDPGConfig(batch_size=8, memory_size=100, updates_per_step=3)
+    assert filled(config, 7).train_step(0) == (pytest.approx([0, 0]), 0)
+    stepped, by_hand = filled(config, 20), filled(config, 20)
+    losses, updates = stepped.train_step(5)
+    infos = [by_hand.update(5) for _ in range(3)]
+    assert updates == 3 == stepped.update_count
+    np.testing.assert_array_equal(stepped.actor.params, by_hand.actor.params)
+    assert losses[0] == pytest.approx(sum(info["critic_loss"] for info in infos))
+    assert losses[1] == pytest.approx(sum(info["actor_loss"] for info in infos))
 
 
 def test_unknown_json_fields_are_rejected():

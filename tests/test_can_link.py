@@ -140,6 +140,12 @@ def test_a_clean_link_learns_from_every_step_and_runs_every_set_sent(harness):
     assert h.link.ecd.agent.update_count == h.link.ecd.step - SMALL.batch_size + 1
 
 
+def test_the_learner_makes_the_agents_updates_per_step_for_each_transition(harness):
+    h = harness(agent_config=dataclasses.replace(SMALL, updates_per_step=3))
+    h.run(2.0)
+    assert h.link.ecd.agent.update_count == 3 * (h.link.ecd.step - SMALL.batch_size + 1) > 0
+
+
 def test_training_sets_go_as_float16_and_the_final_one_as_float32(harness):
     h = harness(config=LinkConfig(dsp=FAST.dsp))  # the default ECD: float16 every second
     h.run(3.0)

@@ -24,7 +24,7 @@ from twin.cli import STOPPED_STATUS
 from twin.config import ControlConfig
 from twin.models import MODELS_DIR
 from twin.snapshot import load_state, save_state
-from twin.trainer import last_checkpoint
+from twin.trainer import DirectSource, last_checkpoint
 
 SHORT = ["--minutes", "0.1", "--eval-every", "0.05", "--checkpoint-every", "0.05"]
 SHORT += ["--eval-seconds", "2", "--no-progress"]
@@ -116,6 +116,14 @@ def deterministic(run):
         return value
 
     return [strip(json.loads(t)) for t in (run / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_a_direct_step_makes_the_agents_updates_per_step():
+    config = train.TrainConfig(model="short_rod", minutes=0.1)
+    agent = DDPG(DDPGConfig(batch_size=2, updates_per_step=4))
+    source = DirectSource(config, agent, ControlConfig())
+    updates = [source.step(k).updates for k in range(3)]
+    assert updates == [0, 4, 4] and agent.update_count == 8
 
 
 def test_resume_continues_bit_identically(run_dir, tmp_path):

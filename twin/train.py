@@ -1,4 +1,4 @@
-"""Train DDPG in the twin like on the rig: one continuous run, one update per control step.
+"""Train DDPG in the twin like on the rig: one continuous run, updates at every control step.
 
     python -m twin.train --model long_rod
 

@@ -1,4 +1,4 @@
-"""The training loop, as on the rig: one continuous run, one DDPG update per control step.
+"""The training loop, as on the rig: one continuous run, DDPG updates at every control step.
 
 A ``Trainer`` takes the run's steps from a ``StepSource``: the twin and the agent in one loop
 (``DirectSource``), or the rig's protocol over a simulated bus (twin.can.link.CanSource). It
@@ -121,7 +121,8 @@ class StepSource(abc.ABC):
 
     @abc.abstractmethod
     def step(self, k: int) -> Step:
-        """Training step k: the agent acts with noise, the transition is stored, one update;
+        """Training step k: the agent acts with noise, the transition is stored, the agent's
+        updates (DDPG.train_step);
         RunStopped (twin.cli) if the source cannot go on (the trainer then saves the run)."""
 
     @abc.abstractmethod
@@ -181,10 +182,7 @@ class DirectSource(StepSource):
         time_step = self.env.step(action)
         observation = time_step.observation
         agent.memory.add(features, action, time_step.reward, observation["features"])
-        losses, updates = np.zeros(2), 0
-        if len(agent.memory) >= agent.config.batch_size:
-            info = agent.update(k)
-            losses, updates = np.array([info["critic_loss"], info["actor_loss"]]), 1
+        losses, updates = agent.train_step(k)
         row = training_log.step_row(observation, float(action[0]), time_step.reward)
         if self.restarts(time_step):
             observation = self.env.reset().observation

@@ -271,10 +271,9 @@ class ECD:
             transition.reward,
             transition.next_observation,
         )
-        if len(agent.memory) >= agent.config.batch_size:
-            info = agent.update(self.step)
-            self._losses += (info["critic_loss"], info["actor_loss"])
-            self._loss_count += 1
+        losses, updates = agent.train_step(self.step)
+        self._losses += losses
+        self._loss_count += updates
         self.step += 1
 
     def _send_status(self, now_s: float) -> None:
