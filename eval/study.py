@@ -62,7 +62,7 @@ def check_new_runs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     train_parser.error = lambda message: parser.error(f"--train-arg: {message}")
     for model in args.models:
         options = new_run_args(args.out, model, 0, args.minutes, args.train_arg)
-        train.configs(train_parser, train_parser.parse_args(options), ControlConfig())
+        train.configs(train_parser, train.parse_args(train_parser, options), ControlConfig())
 
 
 def summarise(run: Path) -> dict:

@@ -94,6 +94,25 @@ TRAINING_CASES = [
         actors,
     ),
     ("twin.train", ["--randomize", "narrow", "--out", "{tmp}/run"], "unknown box 'narrow'"),
+    ("twin.train", ["--config", "{tmp}/gone.json", "--out", "{tmp}/run"], "gone.json"),
+    (
+        "twin.train",
+        ["--config", "{tmp}/notes.txt", "--out", "{tmp}/run"],
+        "notes.txt is not a recipe (JSON)",
+        text_file,
+    ),
+    (
+        "twin.train",
+        ["--config", "{tmp}/recipe.json", "--out", "{tmp}/run"],
+        "recipe.json: agent: DDPGConfig.total_steps is set by --minutes, not by",
+        lambda tmp: (tmp / "recipe.json").write_text('{"agent": {"total_steps": 5}}'),
+    ),
+    (
+        "twin.train",
+        ["--config", "{tmp}/recipe.json", "--out", "{tmp}/run"],
+        "DDPGConfig.updates_per_step must be a positive int, got 0",
+        lambda tmp: (tmp / "recipe.json").write_text('{"agent": {"updates_per_step": 0}}'),
+    ),
     ("twin.train", ["--model", "middle_rod", "--out", "{tmp}/run"], "middle_rod"),
     ("twin.train", ["--model", "{tmp}/missing.xml"], "missing.xml"),
     (  # an MJCF file of another model: dm_control's cart-pole has no joint cart_slide
@@ -239,6 +258,7 @@ EVALUATION_CASES = [
         "--train-arg: DDPGConfig.kappa",
     ),
     ("eval.study", ["--out", "{tmp}", "--train-arg=--bogus"], "unrecognized arguments: --bogus"),
+    ("eval.study", ["--out", "{tmp}", "--train-arg=--config={tmp}/gone.json"], "gone.json"),
     ("eval.reward_map", ["--out", "{tmp}/notes.txt/map.png"], "notes.txt", text_file),
     ("eval.bench", ["env", "--steps", "0"], "argument --steps: must be an int > 0"),
     ("eval.bench", ["train", "--model", "middle_rod"], "train: error: unknown model 'middle_rod'"),

@@ -2,7 +2,8 @@
 
 VALUE is parsed to the field's annotated type (bool, int, float, ``X | None``, ``tuple[int,
 ...]``, a ``Literal``'s choices), so that a typo is an error at the command line, not a
-wrong-typed field deep in a run. The trainer's ``--agent``, ``--ecd`` and ``--dsp`` use it.
+wrong-typed field deep in a run. The trainer's ``--agent``, ``--ecd`` and ``--dsp`` use it, and
+its recipe files (twin.recipes) ``checked``.
 """
 
 from __future__ import annotations
@@ -29,23 +30,35 @@ def parse(config: type, option: str, set_by: Mapping[str, str], text: str) -> tu
     name, sep, raw = text.partition("=")
     if not sep:
         raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
+    try:
+        return name, checked(config, option, set_by, name, _parsed(raw), shown=repr(raw))
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def checked(
+    config: type,
+    source: str,
+    set_by: Mapping[str, str],
+    name: str,
+    value: object,
+    shown: str | None = None,
+) -> object:
+    """``value`` (parsed JSON) of the field ``name`` of the dataclass ``config``, given by
+    ``source`` (an option, a file), as the field's type; ValueError naming what is wrong and
+    what is allowed (``shown``: the value as the user wrote it)."""
     if name in set_by:
-        raise argparse.ArgumentTypeError(
-            f"{config.__name__}.{name} is set by {set_by[name]}, not by {option}"
-        )
+        raise ValueError(f"{config.__name__}.{name} is set by {set_by[name]}, not by {source}")
     allowed = [f.name for f in dataclasses.fields(config) if f.name not in set_by]
     if name not in allowed:
-        raise argparse.ArgumentTypeError(
-            f"unknown {config.__name__} field {name!r}; allowed: {', '.join(allowed)}"
-        )
+        raise ValueError(f"unknown {config.__name__} field {name!r}; allowed: {', '.join(allowed)}")
     hint = typing.get_type_hints(config)[name]
     try:
-        return name, _as_type(hint, _parsed(raw))
+        return _as_type(hint, value)
     except ValueError:
         expected = hint.__name__ if isinstance(hint, type) else repr(hint).replace("typing.", "")
-        raise argparse.ArgumentTypeError(
-            f"{config.__name__}.{name} must be {expected}, got {raw!r}"
-        ) from None
+        got = repr(value) if shown is None else shown
+        raise ValueError(f"{config.__name__}.{name} must be {expected}, got {got}") from None
 
 
 def _parsed(raw: str) -> object:
@@ -71,7 +84,7 @@ def _as_type(hint, value: object) -> object:
     elif origin is tuple:
         if isinstance(value, list):
             return tuple(_as_type(args[0], item) for item in value)
-    elif hint in (bool, int, type(None)):
+    elif hint in (bool, int, str, type(None)):
         if type(value) is hint:  # no bool for an int
             return value
     elif hint is float:

@@ -11,7 +11,8 @@ rerun recordings ``train.rrd`` (per-step series, per-minute figures) and ``trial
 (the noise-free trials; ``twin.training_log``). ``--link can`` trains through the rig's CAN
 protocol instead (twin/can/README.md); its runs resume as exactly. ``--randomize BOX``
 redraws the rig from an uncertainty box (``twin.boxes``) at every restart (domain
-randomisation); ``--init-from ACTOR_OR_RUN`` fine-tunes from a prior (``initial_agent``).
+randomisation); ``--init-from ACTOR_OR_RUN`` fine-tunes from a prior (``initial_agent``);
+``--config FILE`` takes the run's defaults from a recipe file (twin.recipes).
 
 Departure from the rig, on by default (``--bring-down-after 0`` turns it off): once the pole
 has been upright for 20 s, the twin is reset to hanging rest, as a teacher would bring the
@@ -29,7 +30,7 @@ import twin
 from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
-from twin import boxes, overrides
+from twin import boxes, overrides, recipes
 from twin.actors import actor_or_run_file, check_fits_the_twin
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
@@ -64,6 +65,19 @@ FINE_TUNING_LR_SCALE = 0.1
 ARCHITECTURE = ("actor_hidden", "critic_hidden", "leaky_alpha", "actor_output_bound")
 #: The checkpoints --init-from reads.
 START_KINDS = (checkpoint.ACTOR, checkpoint.AGENT, checkpoint.TRAINING_STATE)
+#: The option of each TrainConfig field (the destination in the parsed arguments), by which a
+#: recipe file (--config) sets its default.
+TRAIN_OPTIONS = {
+    "model": "model",
+    "minutes": "minutes",
+    "seed": "seed",
+    "eval_every_minutes": "eval_every",
+    "eval_seconds": "eval_seconds",
+    "checkpoint_every_minutes": "checkpoint_every",
+    "bring_down_after_upright_s": "bring_down_after",
+    "randomize": "randomize",
+    "init_from": "init_from",
+}
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
 EPILOG = f"""exit status:
   0  the run is done
@@ -93,6 +107,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=defaults.seed, help="seed of the whole run")
     parser.add_argument(
         "--out", type=Path, help="run directory (default logs/<model>-seed<seed>-<time>)"
+    )
+    parser.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE",
+        help="a recipe file (twin/recipes.py): JSON with sections train (TrainConfig fields) "
+        "and agent (DDPGConfig fields) holding the fields they set, e.g. "
+        '{"agent": {"updates_per_step": 4}}; its values are defaults beneath these options '
+        "(eval.tune writes one)",
     )
     parser.add_argument(
         "--resume",
@@ -159,6 +182,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace:
+    """The options of a run, with ``--config FILE``'s values as defaults beneath the command
+    line's (``--agent`` items after the file's); InputError for a bad file."""
+    args = parser.parse_args(argv)
+    if args.config is None or args.resume is not None:
+        return args
+    recipe = recipes.read(args.config, {"agent": AGENT_SET_BY})
+    defaults = {TRAIN_OPTIONS[name]: value for name, value in recipe["train"].items()}
+    parser.set_defaults(**defaults, agent=list(recipe["agent"].items()))
+    return parser.parse_args(argv)
+
+
 def configs(parser: argparse.ArgumentParser, args: argparse.Namespace, control: ControlConfig):
     """(TrainConfig, DDPGConfig, LinkConfig or None for --link direct) from a new run's options;
     every configuration error (the model is loaded to check it) is ``parser``'s error, before
@@ -175,16 +210,8 @@ def configs(parser: argparse.ArgumentParser, args: argparse.Namespace, control: 
 
 
 def _configs(args: argparse.Namespace, control: ControlConfig):
-    config = TrainConfig(
-        model=str(args.model),
-        minutes=args.minutes,
-        seed=args.seed,
-        eval_every_minutes=args.eval_every,
-        eval_seconds=args.eval_seconds,
-        checkpoint_every_minutes=args.checkpoint_every,
-        bring_down_after_upright_s=args.bring_down_after,
-        randomize=args.randomize,
-    )
+    options = {name: getattr(args, dest) for name, dest in TRAIN_OPTIONS.items()}
+    config = TrainConfig(**options | {"model": str(args.model), "init_from": None})
     twin.models.load(config.model)
     if config.randomize:
         boxes.box(config.randomize)
@@ -274,9 +301,9 @@ def _resumed(run_dir: Path, *, realtime: bool, made_by: str) -> Trainer:
 
 def main(argv: list[str] | None = None) -> Path:
     parser = build_parser()
-    args = parser.parse_args(argv)
     made_by = command_line("twin.train", argv)
     with user_errors_reported(parser):
+        args = parse_args(parser, argv)
         if args.resume is not None:
             out = args.resume
             trainer = _resumed(out, realtime=args.realtime, made_by=made_by)

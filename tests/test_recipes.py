@@ -1,0 +1,67 @@
+"""Recipe files (twin.recipes): twin.train --config FILE, its values beneath the options."""
+
+import json
+
+import pytest
+
+from twin import recipes, train
+from twin.cli import InputError
+from twin.config import ControlConfig
+
+
+def configs_of(argv):
+    parser = train.build_parser()
+    return train.configs(parser, train.parse_args(parser, argv), ControlConfig())
+
+
+def test_a_recipe_sets_the_runs_defaults_and_the_options_override_them(tmp_path):
+    path = tmp_path / "recipe.json"
+    recipe = {
+        "train": {"model": "short_rod", "minutes": 2, "bring_down_after_upright_s": 5.0},
+        "agent": {"updates_per_step": 4, "kappa": 0.05, "actor_hidden": [16, 16]},
+    }
+    recipes.write(path, recipe)
+    config, agent, _ = configs_of(["--config", str(path)])
+    assert (config.model, config.minutes, config.bring_down_after_upright_s) == ("short_rod", 2, 5)
+    assert (agent.updates_per_step, agent.kappa, agent.actor_hidden) == (4, 0.05, (16, 16))
+    assert agent.total_steps == 6000  # set by the trainer from the recipe's minutes
+    options = ["--config", str(path), "--minutes", "1", "--agent", "kappa=0.1"]
+    config, agent, _ = configs_of(options)
+    assert (config.minutes, config.model, agent.kappa, agent.updates_per_step) == (
+        1,
+        "short_rod",
+        0.1,
+        4,
+    )
+    assert configs_of([])[1].updates_per_step == 1  # no file, no defaults carried over
+
+
+def test_a_recipe_is_written_whole_with_only_its_sections_that_set_fields(tmp_path):
+    path = tmp_path / "recipe.json"
+    recipes.write(path, {"train": {}, "agent": {"batch_size": 32}})
+    assert json.loads(path.read_text()) == {"agent": {"batch_size": 32}}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["recipe.json"]
+    with pytest.raises(InputError, match="unknown DDPGConfig field 'tau'"):
+        recipes.write(path, {"agent": {"tau": 0.1}})
+    assert json.loads(path.read_text()) == {"agent": {"batch_size": 32}}
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("{", "is not a recipe (JSON)"),
+        ("[1]", "a recipe is a JSON object with sections train, agent"),
+        ('{"control": {}}', "unknown section 'control'; allowed: train, agent"),
+        ('{"agent": 3}', "section 'agent' must be an object of fields"),
+        ('{"agent": {"tau": 1}}', "agent: unknown DDPGConfig field 'tau'; allowed: obs_dim"),
+        ('{"agent": {"seed": 1}}', "agent: DDPGConfig.seed is set by --seed, not by"),
+        ('{"agent": {"batch_size": 6.5}}', "agent: DDPGConfig.batch_size must be int, got 6.5"),
+        ('{"train": {"minutes": "x"}}', "train: TrainConfig.minutes must be float, got 'x'"),
+    ],
+)
+def test_a_bad_recipe_is_named_with_what_is_wrong(tmp_path, text, message):
+    path = tmp_path / "recipe.json"
+    path.write_text(text)
+    with pytest.raises(InputError, match="recipe.json") as error:
+        recipes.read(path, {"agent": train.AGENT_SET_BY})
+    assert message in str(error.value)

@@ -1,0 +1,69 @@
+"""A training recipe in a file: ``python -m twin.train --config FILE``.
+
+FILE is a JSON object with up to two sections named as in a run's ``config.json``: ``train``
+(fields of twin.trainer.TrainConfig) and ``agent`` (fields of agents.DDPGConfig), each holding
+only the fields it sets, e.g. ``{"agent": {"updates_per_step": 4}, "train": {"minutes": 5}}``.
+Its values are the run's defaults, beneath the command line's options. Values have the
+field's type, as ``--agent FIELD=VALUE`` checks them (twin.overrides); the agent's fields that
+the trainer sets (total_steps, seed, dt_s) are refused. eval.tune writes its best
+configuration as such a file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+
+from agents.config import DDPGConfig
+from twin import overrides
+from twin.cli import InputError
+from twin.files import write_text_atomically
+from twin.trainer import TrainConfig
+
+#: The sections of a recipe and the configuration each sets fields of.
+SECTIONS = {"train": TrainConfig, "agent": DDPGConfig}
+Recipe = dict[str, dict[str, object]]
+
+
+def read(path: str | os.PathLike, set_by: Mapping[str, Mapping[str, str]]) -> Recipe:
+    """The recipe in ``path``, each section's values as its fields' types (every section
+    present, maybe empty); InputError naming what is wrong. ``set_by``: per section, the fields
+    a recipe may not set and what sets them."""
+    path = Path(path)
+    try:
+        found = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise InputError(f"{path} is not a recipe (JSON): {error}") from None
+    return checked(found, f"{path}", set_by)
+
+
+def checked(found: object, source: str, set_by: Mapping[str, Mapping[str, str]]) -> Recipe:
+    """``found`` (parsed JSON) as a recipe from ``source``; InputError if it is not one."""
+    allowed = ", ".join(SECTIONS)
+    if not isinstance(found, dict):
+        raise InputError(f"{source}: a recipe is a JSON object with sections {allowed}")
+    unknown = sorted(set(found) - set(SECTIONS))
+    if unknown:
+        raise InputError(f"{source}: unknown section {unknown[0]!r}; allowed: {allowed}")
+    recipe = {}
+    for section, config in SECTIONS.items():
+        values = found.get(section, {})
+        if not isinstance(values, dict):
+            raise InputError(f"{source}: section {section!r} must be an object of fields")
+        try:
+            recipe[section] = {
+                name: overrides.checked(config, source, set_by.get(section, {}), name, value)
+                for name, value in values.items()
+            }
+        except ValueError as error:
+            raise InputError(f"{source}: {section}: {error}") from None
+    return recipe
+
+
+def write(path: str | os.PathLike, recipe: Recipe) -> None:
+    """``recipe`` into ``path`` as a recipe file, written whole or not at all."""
+    checked(recipe, "a recipe to write", {})
+    text = json.dumps({section: values for section, values in recipe.items() if values}, indent=2)
+    write_text_atomically(path, text + "\n")
