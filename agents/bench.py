@@ -21,7 +21,7 @@ from agents.ddpg import DDPG
 from agents.reference import AutogradDDPG
 
 
-def _best_rate(run: Callable[[int], object], n: int, repeats: int) -> float:
+def best_rate(run: Callable[[int], object], n: int, repeats: int) -> float:
     """Calls per second of run(k), k = 0..n-1: the best of `repeats` timings."""
     for k in range(min(n, 50)):
         run(k)
@@ -34,16 +34,23 @@ def _best_rate(run: Callable[[int], object], n: int, repeats: int) -> float:
     return best
 
 
+def filled_agent(config: DDPGConfig) -> DDPG:
+    """A fresh agent of ``config`` whose memory holds random transitions (up to 10,000)."""
+    agent = DDPG(config)
+    rng = np.random.default_rng(config.seed)
+    for _ in range(min(config.memory_size, 10_000)):
+        obs, next_obs = rng.uniform(-1, 1, (2, config.obs_dim))
+        agent.memory.add(obs, rng.uniform(-1, 1, config.action_dim), -rng.random(), next_obs)
+    return agent
+
+
 def benchmark_updates(
     n: int = 2000, repeats: int = 3, config: DDPGConfig | None = None
 ) -> dict[str, float]:
     """Print and return updates/s of AutogradDDPG and DDPG, act() in µs, agent steps/s."""
     config = config if config is not None else DDPGConfig()
-    agent = DDPG(config)
+    agent = filled_agent(config)
     rng = np.random.default_rng(0)
-    for _ in range(min(config.memory_size, 10_000)):
-        obs, next_obs = rng.uniform(-1, 1, (2, config.obs_dim))
-        agent.memory.add(obs, rng.uniform(-1, 1, config.action_dim), -rng.random(), next_obs)
     reference = AutogradDDPG(agent)
     obs = rng.uniform(-1, 1, config.obs_dim)
 
@@ -53,10 +60,10 @@ def benchmark_updates(
         agent.update(k)
 
     results = {
-        "autograd_updates_per_s": _best_rate(reference.update, n, repeats),
-        "updates_per_s": _best_rate(agent.update, n, repeats),
-        "act_us": 1e6 / _best_rate(lambda _: agent.act(obs), 20 * n, repeats),
-        "agent_steps_per_s": _best_rate(agent_step, n, repeats),
+        "autograd_updates_per_s": best_rate(reference.update, n, repeats),
+        "updates_per_s": best_rate(agent.update, n, repeats),
+        "act_us": 1e6 / best_rate(lambda _: agent.act(obs), 20 * n, repeats),
+        "agent_steps_per_s": best_rate(agent_step, n, repeats),
     }
     speed_up = results["updates_per_s"] / results["autograd_updates_per_s"]
     print(f"DDPG updates, batch {config.batch_size}, one thread, best of {repeats} x {n}:")

@@ -285,6 +285,8 @@ EVALUATION_CASES = [
     ),
     ("twin.can.bench", ["--seconds", "0"], "argument --seconds: must be a float > 0"),
     ("twin.can.bench", ["--seconds", "1"], "1 s are too short to measure"),
+    ("twin.can.bench", ["--agent", "updates_per_step=0"], "updates_per_step must be a positive"),
+    ("twin.can.bench", ["--config", "{tmp}/gone.json"], "gone.json"),
     ("twin.can.bench", ["--model", "{tmp}/pendulum.xml"], "no joint 'cart_slide'", plain_pendulum),
     ("agents.bench", ["--updates", "0"], "argument --updates: must be an int > 0"),
     ("twin.train", ["--model", "{tmp}/gone.xml", "--out", "{tmp}/run"], "gone.xml' does not exist"),

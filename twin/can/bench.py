@@ -1,34 +1,41 @@
-"""Bus load, actor-transfer time and the DSP's step time, measured on the simulated link.
+"""The learner's headroom, bus load, actor-transfer time and the DSP's step time.
 
-    python -m twin.can.bench [--seconds 60] [--model long_rod]
+    python -m twin.can.bench [--seconds 60] [--model long_rod] [--config FILE] [--agent F=V]
 
-Runs the DSP emulator and the ECD (training as in ``--link can``) for the given simulated
-time in six settings: float16 sets every second (the default: back to back), the same with
-0.1 % and 1 % of the frames corrupted and with 5 % dropped (``--faults``), float32 sets every
-2 s (back to back), and one float32 set only (the bus idle after it). Prints the bus load
-(overall, lowest and highest second), each transfer's duration (WeightsBegin at the DSP to
-the switch), the delivery delay of each set (the ECD starting it to the DSP switching to it),
-the blocks sent again, the longest queueing of a step frame, and the DSP's compute time per
-step (mean, 99th percentile, max) against the 20 ms budget, apart for steps during a
-transfer and without. The DSP's times are wall times on this machine, including any time
-other processes took from it.
+First the learner's headroom on one core: the DDPG updates per second it makes (the best of
+a few timings of the run's agent configuration, from a filled memory) over those the recipe
+needs to keep up with the rig (``updates_per_step`` × f_s); below 1 a ``--realtime`` run
+falls behind the DSP's 50 Hz. Then the link: it runs the DSP emulator and the ECD (training
+as in ``--link can``) for the given simulated time in six settings: float16 sets every
+second (the default: back to back), the same with 0.1 % and 1 % of the frames corrupted and
+with 5 % dropped (``--faults``), float32 sets every 2 s (back to back), and one float32 set
+only (the bus idle after it). Prints the bus load (overall, lowest and highest second), each
+transfer's duration (WeightsBegin at the DSP to the switch), the delivery delay of each set
+(the ECD starting it to the DSP switching to it), the blocks sent again, the longest
+queueing of a step frame, and the DSP's compute time per step (mean, 99th percentile, max)
+against the 20 ms budget, apart for steps during a transfer and without. The DSP's times
+and the headroom are wall times on this machine, including any time other processes took.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 import numpy as np
 
 import twin
+from agents.bench import best_rate, filled_agent
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
+from twin import overrides, recipes
 from twin.can.ecd import ECDConfig
 from twin.can.faults import Faults
 from twin.can.link import Link, LinkConfig
 from twin.cli import InputError, positive, user_errors_reported
 from twin.config import ControlConfig
+from twin.train import AGENT_SET_BY
 
 SETTINGS = {
     "float16 every 1 s (default)": LinkConfig(),
@@ -40,10 +47,29 @@ SETTINGS = {
 }
 
 
-def measure(model: str, seconds: float, config: LinkConfig) -> dict:
+#: Updates per timing of the headroom, and timings (the best counts).
+HEADROOM_UPDATES, HEADROOM_REPEATS = 500, 3
+
+
+def headroom(agent_config: DDPGConfig, control: ControlConfig) -> dict:
+    """The learner's updates/s on this core, those the recipe needs, and their ratio."""
+    available = best_rate(filled_agent(agent_config).update, HEADROOM_UPDATES, HEADROOM_REPEATS)
+    needed = agent_config.updates_per_step / control.dt_s
+    return {"available_per_s": available, "needed_per_s": needed, "headroom": available / needed}
+
+
+def headroom_line(figures: dict, agent_config: DDPGConfig, control: ControlConfig) -> str:
+    return (
+        f"learner headroom: {figures['headroom']:.2f} ({figures['available_per_s']:.0f} "
+        f"updates/s available on one core / {figures['needed_per_s']:.0f} needed: "
+        f"{agent_config.updates_per_step} per step at {1 / control.dt_s:g} Hz)"
+    )
+
+
+def measure(model: str, seconds: float, config: LinkConfig, agent_config: DDPGConfig) -> dict:
     control = ControlConfig()
     env = twin.make_env(model, seed=0, config=control, time_limit_s=float("inf"))
-    agent = DDPG(DDPGConfig(seed=0))
+    agent = DDPG(agent_config)
     link = Link(env, agent, control, config)
     started_s = {}  # version -> when the ECD started sending it
     start = link.ecd.sender.start
@@ -103,10 +129,21 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--seconds", type=positive(float), default=60.0, help="simulated time per format"
     )
+    parser.add_argument(
+        "--config", type=Path, metavar="FILE", help="the run's recipe file (twin.train --config)"
+    )
+    overrides.add_option(parser, "--agent", DDPGConfig, AGENT_SET_BY, "updates_per_step=4")
     args = parser.parse_args(argv)
     with user_errors_reported(parser):
+        control = ControlConfig()
+        recipe = {} if args.config is None else recipes.read(args.config, {"agent": AGENT_SET_BY})
+        try:
+            agent_config = DDPGConfig(**recipe.get("agent", {}) | dict(args.agent), seed=0)
+        except ValueError as error:
+            parser.error(str(error))
+        print(headroom_line(headroom(agent_config, control), agent_config, control))
         for name, config in SETTINGS.items():
-            result = measure(args.model, args.seconds, config)
+            result = measure(args.model, args.seconds, config, agent_config)
             print(f"{name}:")
             for name, value in result.items():
                 print(f"  {name}: {value}")
