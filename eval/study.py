@@ -3,11 +3,14 @@
     python -m eval.study --models long_rod short_rod --seeds 5
 
 Each agent is one ``python -m twin.train`` run in ``<out>/<model>-seed<k>/``, run in parallel
-worker processes. A stopped study resumes: finished runs are kept, interrupted ones continue
-from their last checkpoint. Writes ``study.json`` (per agent: the final noise-free trial's
-swing-up time and whether it held, and the mean reward per simulated minute), the figure
-``convergence.png`` (mean reward per minute with a ±1 std band, one panel per rod, like the
-report's Fig. convergence), and prints a table of successes.
+worker processes, or with ``--backend ray`` as Ray tasks of one core each, on this machine or
+a cluster (``--address``, eval.cluster; the runs' folders are then on the machines that ran
+them: an ``--out`` they share lets a study resume anywhere). A stopped study resumes:
+finished runs are kept, interrupted ones continue from their last checkpoint. Writes
+``study.json`` (per agent: the final noise-free trial's swing-up time and whether it held,
+and the mean reward per simulated minute), the figure ``convergence.png`` (mean reward per
+minute with a ±1 std band, one panel per rod, like the report's Fig. convergence), and
+prints a table of successes.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from tqdm import tqdm
 
+from eval import cluster
 from twin import models, train
 from twin.cli import positive, user_errors_reported
 from twin.config import ControlConfig
@@ -51,6 +55,23 @@ def run_agent(out: Path, model: str, seed: int, minutes: float, extra: list[str]
     else:
         train.main(new_run_args(out, model, seed, minutes, extra))
     return run
+
+
+def trained_agent(out: Path, model: str, seed: int, minutes: float, extra: list[str]) -> dict:
+    """One agent trained to completion (``run_agent``), summarised: what a worker returns."""
+    return summarise(run_agent(out, model, seed, minutes, extra))
+
+
+def trained_agents(args: argparse.Namespace, jobs: list[tuple]) -> list[dict]:
+    """``trained_agent(*job)`` of every job, on the study's backend, in the jobs' order."""
+    if args.backend == "ray":
+        with cluster.connected(args.address) as ray:
+            return cluster.run_all(ray, trained_agent, jobs, unit="agent")
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        futures = [pool.submit(trained_agent, *job) for job in jobs]
+        for future in tqdm(as_completed(futures), total=len(futures), unit="agent"):
+            future.result()
+    return [future.result() for future in futures]
 
 
 def check_new_runs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
@@ -130,7 +151,22 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--minutes", type=positive(float), default=train.TrainConfig.minutes)
     parser.add_argument(
-        "--workers", type=positive(int), default=os.cpu_count(), help="parallel runs"
+        "--workers",
+        type=positive(int),
+        default=os.cpu_count(),
+        help="parallel runs of the local backend",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local: worker processes on this machine; ray: Ray tasks of one core each, on "
+        'this machine or the cluster at --address (needs pip install -e ".[tune]")',
+    )
+    parser.add_argument(
+        "--address",
+        help="with --backend ray: the Ray cluster's address (auto: the one this machine "
+        "joined with ray start; HOST:PORT: its head); default: Ray on this machine",
     )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="study directory")
     parser.add_argument(
@@ -141,18 +177,17 @@ def main(argv: list[str] | None = None) -> dict:
         help="passed on to twin.train for new runs, e.g. --train-arg=--bring-down-after=0",
     )
     args = parser.parse_args(argv)
+    if args.address is not None and args.backend != "ray":
+        parser.error("--address needs --backend ray")
     with user_errors_reported(parser):
         check_new_runs(parser, args)
         args.out.mkdir(parents=True, exist_ok=True)
-        jobs = [(m, s) for m in args.models for s in range(args.seeds)]
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            futures = [
-                pool.submit(run_agent, args.out, m, s, args.minutes, args.train_arg)
-                for m, s in jobs
-            ]
-            for future in tqdm(as_completed(futures), total=len(futures), unit="agent"):
-                future.result()
-        agents = [summarise(run_folder(args.out, m, s)) for m, s in jobs]
+        jobs = [
+            (args.out, m, s, args.minutes, args.train_arg)
+            for m in args.models
+            for s in range(args.seeds)
+        ]
+        agents = trained_agents(args, jobs)
         study = {"agents": agents, "table": success_table(agents)}
         write_text_atomically(args.out / "study.json", json.dumps(study, indent=1))
         plot_convergence(agents, args.out / "convergence.png")

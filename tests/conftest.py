@@ -2,4 +2,15 @@
 
 import os
 
+import pytest
+
 os.environ.setdefault("MUJOCO_GL", "disable")
+
+
+@pytest.fixture(scope="session")
+def local_ray():
+    """Ray on this machine for the tests that scale out: two CPUs, no dashboard."""
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False)
+    yield ray
+    ray.shutdown()

@@ -252,6 +252,7 @@ EVALUATION_CASES = [
     ),
     ("eval.study", ["--out", "{tmp}", "--seeds", "0"], "argument --seeds: must be an int > 0"),
     ("eval.study", ["--out", "{tmp}", "--workers", "0"], "argument --workers"),
+    ("eval.study", ["--out", "{tmp}", "--address", "auto"], "--address needs --backend ray"),
     (
         "eval.study",
         ["--out", "{tmp}", "--train-arg=--agent=kappa=2"],
