@@ -24,7 +24,7 @@ from twin.cli import STOPPED_STATUS
 from twin.config import ControlConfig
 from twin.models import MODELS_DIR
 from twin.snapshot import load_state, save_state
-from twin.trainer import DirectSource, last_checkpoint
+from twin.trainer import DirectSource, Trainer, last_checkpoint
 
 SHORT = ["--minutes", "0.1", "--eval-every", "0.05", "--checkpoint-every", "0.05"]
 SHORT += ["--eval-seconds", "2", "--no-progress"]
@@ -124,6 +124,21 @@ def test_a_direct_step_makes_the_agents_updates_per_step():
     source = DirectSource(config, agent, ControlConfig())
     updates = [source.step(k).updates for k in range(3)]
     assert updates == [0, 4, 4] and agent.update_count == 8
+
+
+def test_a_run_by_trials_pauses_at_each_trial_and_a_run_left_there_writes_no_outputs(tmp_path):
+    config = train.TrainConfig(model="short_rod", minutes=0.1, eval_every_minutes=0.04)
+    config = dataclasses.replace(config, eval_seconds=1.0)
+    trainer = Trainer(DirectSource(config, DDPG(DDPGConfig(total_steps=300)), ControlConfig()))
+    trials = trainer.run_by_trials(tmp_path / "run", progress=False)
+    assert next(trials)["minute"] == pytest.approx(0.04) and trainer.step == 120
+    assert [t["minute"] for t in trials] == pytest.approx([0.08, 0.1])
+    assert (tmp_path / "run" / "agent.safetensors").is_file()
+    stopped = Trainer(DirectSource(config, DDPG(DDPGConfig(total_steps=300)), ControlConfig()))
+    trials = stopped.run_by_trials(tmp_path / "stopped", progress=False)
+    next(trials)
+    trials.close()
+    assert stopped.step == 120 and not (tmp_path / "stopped" / "agent.safetensors").exists()
 
 
 def test_resume_continues_bit_identically(run_dir, tmp_path):

@@ -245,6 +245,13 @@ class Trainer:
     def run(self, out: Path, progress: bool = True) -> None:
         """Train to the end (from where a restored trainer stands), writing into ``out``; a
         source that stops (RunStopped) leaves a checkpoint at the step it stopped in."""
+        for _ in self.run_by_trials(out, progress):
+            pass
+
+    def run_by_trials(self, out: Path, progress: bool = True) -> Iterator[dict]:
+        """``run``, pausing after each noise-free trial to yield its entry in ``trials`` (for
+        a search that prunes on them, eval.tune); a caller that stops iterating ends the run
+        there, without its final outputs."""
         out.mkdir(parents=True, exist_ok=True)
         self._write_config(out)
         bar = tqdm(
@@ -253,7 +260,7 @@ class Trainer:
         self.source.show_wait = bar.set_description_str
         with self.source.running(out):
             try:
-                self._train(out, bar)
+                yield from self._train(out, bar)
             except RunStopped as stop:
                 raise self._saved_on(stop, out) from None
             finally:
@@ -266,8 +273,9 @@ class Trainer:
         self.agent.save_actor(out / "actor.safetensors")
         self.agent.save_agent(out / "agent.safetensors")
 
-    def _train(self, out: Path, bar: tqdm) -> None:
-        """The steps to the end, with the minutes' metrics, the trials and the checkpoints."""
+    def _train(self, out: Path, bar: tqdm) -> Iterator[dict]:
+        """The steps to the end, with the minutes' metrics, the trials (each yielded) and the
+        checkpoints."""
         c, dt_s, steps = self.config, self.control.dt_s, self.steps
         every_eval = steps_in(c.eval_every_minutes, dt_s)
         every_checkpoint = steps_in(c.checkpoint_every_minutes, dt_s)
@@ -282,6 +290,7 @@ class Trainer:
                 bar.set_postfix_str(training_log.progress_text(self.minutes[-1]), refresh=False)
             if self.step % every_eval == 0 or self.step == steps:
                 self.evaluate()
+                yield self.trials[-1]
             if self.step % every_checkpoint == 0 and self.step < steps:
                 self.save_checkpoint(out)
                 training_log.write_outputs(out, self)
