@@ -10,6 +10,8 @@ it these options are a one-line error saying how to install it.
 from __future__ import annotations
 
 import contextlib
+import importlib
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from types import ModuleType
 
@@ -56,10 +58,19 @@ def cores(ray: ModuleType) -> int:
     return max(1, int(ray.cluster_resources().get("CPU", 1)))
 
 
+def importable(obj):
+    """``obj`` (a function, a class) as an attribute of its module by name even when that
+    module runs as ``python -m`` (``__main__``): Ray then ships it by name, not by value."""
+    spec = getattr(sys.modules["__main__"], "__spec__", None)
+    if obj.__module__ != "__main__" or spec is None:
+        return obj
+    return getattr(importlib.import_module(spec.name), obj.__qualname__)
+
+
 def run_all(ray: ModuleType, function: Callable, jobs: Sequence[tuple], unit: str = "job") -> list:
     """``function(*job)`` for every job as a Ray task of one core, with a progress bar; the
     results in the jobs' order (a job's error is raised here)."""
-    remote = ray.remote(num_cpus=1)(function)
+    remote = ray.remote(num_cpus=1)(importable(function))
     results = [remote.remote(*job) for job in jobs]
     pending = list(results)
     with tqdm(total=len(results), unit=unit) as bar:

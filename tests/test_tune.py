@@ -1,0 +1,79 @@
+"""eval.tune: tiny searches on local Ray, a resumed study, pruning, the best recipe's file."""
+
+import optuna
+import pytest
+
+from eval import tune
+from twin import recipes, train
+from twin.config import ControlConfig
+
+TINY = ["--models", "short_rod", "--seeds", "1", "--minutes", "0.05", "--eval-every", "0.025"]
+TINY += ["--eval-seconds", "1"]
+
+
+def tiny(tmp_path, *options):
+    storage = f"sqlite:///{tmp_path / 'study.db'}"
+    return [*TINY, "--storage", storage, "--out", str(tmp_path), *options]
+
+
+def test_two_tiny_trials_then_a_resumed_study_continues_from_its_storage(local_ray, tmp_path):
+    study = tune.main(tiny(tmp_path, "--trials", "2"))
+    assert [t.state for t in study.trials] == [optuna.trial.TrialState.COMPLETE] * 2
+    first = study.trials[0]
+    assert sorted(first.intermediate_values) == [75, 150]  # each noise-free trial reported
+    assert first.value == first.intermediate_values[150] and -0.01 <= first.value <= 1
+    drawn = [t.params for t in study.trials]
+    assert drawn[0] != drawn[1]
+    out = tmp_path / "co3620"
+    for name in ("best.json", "history.png", "parallel.png", "importances.png"):
+        assert (out / name).is_file(), name
+    assert (out / "trial-0001" / "short_rod-seed0" / "agent.safetensors").is_file()
+    best = recipes.read(out / "best.json", {})
+    assert best["train"]["minutes"] == 0.05
+    assert best["agent"]["batch_size"] == study.best_params["batch_size"]
+    parser = train.build_parser()  # twin.train takes it
+    options = train.parse_args(parser, ["--config", str(out / "best.json")])
+    _, agent, _ = train.configs(parser, options, ControlConfig())
+    assert agent.updates_per_step == study.best_params["updates_per_step"]
+
+    resumed = tune.main(tiny(tmp_path, "--trials", "1"))
+    assert len(resumed.trials) == 3 and resumed.trials[2].state.is_finished()
+    assert resumed.trials[2].params not in drawn
+
+
+def test_a_trial_the_pruner_stops_ends_at_its_first_noise_free_trial(
+    local_ray, tmp_path, monkeypatch
+):
+    monkeypatch.setattr(tune, "pruner", lambda: optuna.pruners.ThresholdPruner(lower=2.0))
+    study = tune.main(tiny(tmp_path, "--trials", "1"))
+    (pruned,) = study.trials
+    assert pruned.state is optuna.trial.TrialState.PRUNED
+    assert sorted(pruned.intermediate_values) == [75]
+    run = tmp_path / "co3620" / "trial-0000" / "short_rod-seed0"
+    assert (run / "config.json").is_file() and not (run / "agent.safetensors").exists()
+    assert not (tmp_path / "co3620" / "best.json").exists()
+
+
+def test_the_score_is_the_held_share_with_the_swing_up_time_as_tie_break():
+    held = {"held": True, "swing_up_time_s": 2.0}
+    lost = {"held": False, "swing_up_time_s": None}
+    assert tune.score([held, lost], 10.0) == pytest.approx(0.5 - 0.01 * 0.6)
+    faster = {"held": True, "swing_up_time_s": 1.0}
+    assert (
+        tune.score([faster, held], 10.0)
+        > tune.score([held, held], 10.0)
+        > tune.score([held, lost], 10.0)
+    )
+
+
+def test_every_drawn_field_is_a_recipe_field():
+    recipe = tune.suggest(
+        optuna.trial.FixedTrial(
+            {
+                name: bounds[0][0] if len(bounds) == 1 else bounds[0]
+                for _, name, *bounds in tune.SPACE
+            }
+        )
+    )
+    assert recipes.checked(recipe, "the space", {"agent": train.AGENT_SET_BY}) == recipe
+    assert recipe["agent"]["actor_lr_final"] == pytest.approx(recipe["agent"]["actor_lr_init"] / 10)
