@@ -195,6 +195,18 @@ RECORDING_CASES = [
         "chirp_s must be >= 0",
     ),
 ]
+TUNE = ["--models", "short_rod", "--storage", "sqlite:///{tmp}/s.db", "--out", "{tmp}"]
+
+
+def tune_study(tmp: Path) -> None:
+    """A study in {tmp}/s.db started with one seed of the short rod."""
+    import optuna
+
+    study = optuna.create_study(storage=f"sqlite:///{tmp}/s.db", study_name="co3620")
+    settings = {"models": ["short_rod"], "seeds": 1, "minutes": 5.0}
+    study.set_user_attr("settings", settings | {"eval_every_minutes": 1.0, "eval_seconds": 20.0})
+
+
 ROBUSTNESS = ["--policy", "energy_lqr", "--rigs", "1", "--seconds", "0.1", "--out", "{tmp}/out"]
 ROLLOUT = ["--policy", "long_rod", "--seconds", "0.1", "--out", "{tmp}/out"]
 EVALUATION_CASES = [
@@ -260,6 +272,18 @@ EVALUATION_CASES = [
     ),
     ("eval.study", ["--out", "{tmp}", "--train-arg=--bogus"], "unrecognized arguments: --bogus"),
     ("eval.study", ["--out", "{tmp}", "--train-arg=--config={tmp}/gone.json"], "gone.json"),
+    ("eval.tune", ["--trials", "0"], "argument --trials: must be an int > 0"),
+    ("eval.tune", ["--eval-every", "0"], "argument --eval-every: must be a float > 0"),
+    ("eval.tune", ["--seed", "-1"], "argument --seed: must be an int >= 0"),
+    ("eval.tune", [*TUNE, "--models", "middle_rod"], "unknown model 'middle_rod'"),
+    ("eval.tune", [*TUNE, "--storage", "bogus://x"], "--storage bogus://x: "),
+    (
+        "eval.tune",
+        [*TUNE, "--seeds", "2"],
+        "runs {'models': ['short_rod'], 'seeds': 1, 'minutes': 5.0, 'eval_every_minutes': 1.0, "
+        "'eval_seconds': 20.0}, not {'models': ['short_rod'], 'seeds': 2,",
+        tune_study,
+    ),
     ("eval.reward_map", ["--out", "{tmp}/notes.txt/map.png"], "notes.txt", text_file),
     ("eval.bench", ["env", "--steps", "0"], "argument --steps: must be an int > 0"),
     ("eval.bench", ["train", "--model", "middle_rod"], "train: error: unknown model 'middle_rod'"),
