@@ -63,5 +63,5 @@ def test_a_bad_recipe_is_named_with_what_is_wrong(tmp_path, text, message):
     path = tmp_path / "recipe.json"
     path.write_text(text)
     with pytest.raises(InputError, match="recipe.json") as error:
-        recipes.read(path, {"agent": train.AGENT_SET_BY})
+        recipes.read(path)
     assert message in str(error.value)

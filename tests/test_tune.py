@@ -28,7 +28,7 @@ def test_two_tiny_trials_then_a_resumed_study_continues_from_its_storage(local_r
     for name in ("best.json", "history.png", "parallel.png", "importances.png"):
         assert (out / name).is_file(), name
     assert (out / "trial-0001" / "short_rod-seed0" / "agent.safetensors").is_file()
-    best = recipes.read(out / "best.json", {})
+    best = recipes.read(out / "best.json")
     assert best["train"]["minutes"] == 0.05
     assert best["agent"]["batch_size"] == study.best_params["batch_size"]
     parser = train.build_parser()  # twin.train takes it
@@ -75,5 +75,5 @@ def test_every_drawn_field_is_a_recipe_field():
             }
         )
     )
-    assert recipes.checked(recipe, "the space", {"agent": train.AGENT_SET_BY}) == recipe
+    assert recipes.checked(recipe, "the space") == recipe
     assert recipe["agent"]["actor_lr_final"] == pytest.approx(recipe["agent"]["actor_lr_init"] / 10)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping
 from pathlib import Path
 
 from agents.config import DDPGConfig
@@ -24,23 +23,31 @@ from twin.trainer import TrainConfig
 
 #: The sections of a recipe and the configuration each sets fields of.
 SECTIONS = {"train": TrainConfig, "agent": DDPGConfig}
+#: Fields of the agent that the trainer sets itself, and what sets them: an override of one
+#: (a recipe's, twin.train's --agent) would be silently replaced.
+AGENT_SET_BY = {
+    "total_steps": "--minutes",
+    "seed": "--seed",
+    "dt_s": "the control period (ControlConfig.dt_s)",
+}
+SET_BY = {"agent": AGENT_SET_BY}
 Recipe = dict[str, dict[str, object]]
 
 
-def read(path: str | os.PathLike, set_by: Mapping[str, Mapping[str, str]]) -> Recipe:
+def read(path: str | os.PathLike) -> Recipe:
     """The recipe in ``path``, each section's values as its fields' types (every section
-    present, maybe empty); InputError naming what is wrong. ``set_by``: per section, the fields
-    a recipe may not set and what sets them."""
+    present, maybe empty); InputError naming what is wrong."""
     path = Path(path)
     try:
         found = json.loads(path.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError) as error:
         raise InputError(f"{path} is not a recipe (JSON): {error}") from None
-    return checked(found, f"{path}", set_by)
+    return checked(found, f"{path}")
 
 
-def checked(found: object, source: str, set_by: Mapping[str, Mapping[str, str]]) -> Recipe:
-    """``found`` (parsed JSON) as a recipe from ``source``; InputError if it is not one."""
+def checked(found: object, source: str) -> Recipe:
+    """``found`` (parsed JSON) as a recipe from ``source``; InputError if it is not one (a
+    field of ``SET_BY`` included)."""
     allowed = ", ".join(SECTIONS)
     if not isinstance(found, dict):
         raise InputError(f"{source}: a recipe is a JSON object with sections {allowed}")
@@ -54,7 +61,7 @@ def checked(found: object, source: str, set_by: Mapping[str, Mapping[str, str]])
             raise InputError(f"{source}: section {section!r} must be an object of fields")
         try:
             recipe[section] = {
-                name: overrides.checked(config, source, set_by.get(section, {}), name, value)
+                name: overrides.checked(config, source, SET_BY.get(section, {}), name, value)
                 for name, value in values.items()
             }
         except ValueError as error:
@@ -64,6 +71,6 @@ def checked(found: object, source: str, set_by: Mapping[str, Mapping[str, str]])
 
 def write(path: str | os.PathLike, recipe: Recipe) -> None:
     """``recipe`` into ``path`` as a recipe file, written whole or not at all."""
-    checked(recipe, "a recipe to write", {})
+    checked(recipe, "a recipe to write")
     text = json.dumps({section: values for section, values in recipe.items() if values}, indent=2)
     write_text_atomically(path, text + "\n")

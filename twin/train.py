@@ -39,6 +39,7 @@ from twin.can.link import CanSource, LinkConfig
 from twin.cli import STOPPED_STATUS, InputError, command_line, user_errors_reported
 from twin.config import ControlConfig
 from twin.files import timestamped_output
+from twin.recipes import AGENT_SET_BY
 from twin.trainer import (
     DirectSource,
     StepSource,
@@ -48,13 +49,6 @@ from twin.trainer import (
     read_config,
 )
 
-#: Fields that the trainer sets itself, per configuration, and what sets them: an override
-#: of one would be silently replaced.
-AGENT_SET_BY = {
-    "total_steps": "--minutes",
-    "seed": "--seed",
-    "dt_s": "the control period (ControlConfig.dt_s)",
-}
 #: A fine-tuning run (--init-from) starts from a policy that already swings up: exploration a
 #: quarter of the report's σ^init, lest it knock the pole off what the prior holds, and
 #: learning rates a tenth of the report's (the critic's only if it was loaded: a fresh critic
@@ -188,7 +182,7 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None) -> argpa
     args = parser.parse_args(argv)
     if args.config is None or args.resume is not None:
         return args
-    recipe = recipes.read(args.config, {"agent": AGENT_SET_BY})
+    recipe = recipes.read(args.config)
     defaults = {TRAIN_OPTIONS[name]: value for name, value in recipe["train"].items()}
     parser.set_defaults(**defaults, agent=list(recipe["agent"].items()))
     return parser.parse_args(argv)

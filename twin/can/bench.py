@@ -35,7 +35,7 @@ from twin.can.faults import Faults
 from twin.can.link import Link, LinkConfig
 from twin.cli import InputError, positive, user_errors_reported
 from twin.config import ControlConfig
-from twin.train import AGENT_SET_BY
+from twin.recipes import AGENT_SET_BY
 
 SETTINGS = {
     "float16 every 1 s (default)": LinkConfig(),
@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     with user_errors_reported(parser):
         control = ControlConfig()
-        recipe = {} if args.config is None else recipes.read(args.config, {"agent": AGENT_SET_BY})
+        recipe = {} if args.config is None else recipes.read(args.config)
         try:
             agent_config = DDPGConfig(**recipe.get("agent", {}) | dict(args.agent), seed=0)
         except ValueError as error:
