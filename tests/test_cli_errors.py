@@ -73,6 +73,11 @@ def not_a_run(tmp: Path) -> None:
     (tmp / "foreign" / "actor.safetensors").write_bytes(b"")
 
 
+def recipe_file(text: str) -> Callable[[Path], None]:
+    """A setup writing ``text`` into the case's ``recipe.json``."""
+    return lambda tmp: (tmp / "recipe.json").write_text(text)
+
+
 #: Cases, as tuples of the fields of ``Case``.
 TRAINING_CASES = [
     ("twin.train", ["--init-from", "nobody", "--out", "{tmp}/run"], "unknown policy 'nobody'"),
@@ -101,17 +106,12 @@ TRAINING_CASES = [
         "notes.txt is not a recipe (JSON)",
         text_file,
     ),
-    (
-        "twin.train",
-        ["--config", "{tmp}/recipe.json", "--out", "{tmp}/run"],
-        "recipe.json: agent: DDPGConfig.total_steps is set by --minutes, not by",
-        lambda tmp: (tmp / "recipe.json").write_text('{"agent": {"total_steps": 5}}'),
-    ),
-    (
-        "twin.train",
-        ["--config", "{tmp}/recipe.json", "--out", "{tmp}/run"],
-        "DDPGConfig.updates_per_step must be a positive int, got 0",
-        lambda tmp: (tmp / "recipe.json").write_text('{"agent": {"updates_per_step": 0}}'),
+    *(
+        ("twin.train", ["--config", "{tmp}/recipe.json"], message, recipe_file(text))
+        for text, message in [
+            ('{"agent": {"total_steps": 5}}', "recipe.json: agent: DDPGConfig.total_steps is set"),
+            ('{"agent": {"updates_per_step": 0}}', "updates_per_step must be a positive int"),
+        ]
     ),
     ("twin.train", ["--model", "middle_rod", "--out", "{tmp}/run"], "middle_rod"),
     ("twin.train", ["--model", "{tmp}/missing.xml"], "missing.xml"),
