@@ -135,6 +135,7 @@ def main(argv: list[str] | None = None) -> None:
     overrides.add_option(parser, "--agent", DDPGConfig, AGENT_SET_BY, "updates_per_step=4")
     args = parser.parse_args(argv)
     with user_errors_reported(parser):
+        twin.models.load(args.model)  # its error before the timings
         control = ControlConfig()
         recipe = {} if args.config is None else recipes.read(args.config)
         try:
