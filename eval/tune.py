@@ -323,10 +323,6 @@ def main(argv: list[str] | None = None):
             eval_every_minutes=args.eval_every,
             eval_seconds=args.eval_seconds,
         )
-        try:
-            TrainConfig(minutes=args.minutes, eval_every_minutes=args.eval_every)
-        except ValueError as error:
-            parser.error(str(error))
         cluster.ray_module()
         study = open_study(args, settings)
         out = args.out / args.study_name

@@ -77,3 +77,11 @@ def test_every_drawn_field_is_a_recipe_field():
     )
     assert recipes.checked(recipe, "the space") == recipe
     assert recipe["agent"]["actor_lr_final"] == pytest.approx(recipe["agent"]["actor_lr_init"] / 10)
+
+
+def test_a_trial_whose_runs_fail_is_told_failed_and_the_error_raised(local_ray, tmp_path):
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}", direction="maximize")
+    broken = tune.Settings(("no_such_model",), 1, 0.05, 0.025, 1.0)  # main would refuse it
+    with pytest.raises(local_ray.exceptions.RayError):
+        tune.search(study, broken, 1, tmp_path, local_ray)
+    assert [t.state for t in study.trials] == [optuna.trial.TrialState.FAIL]
