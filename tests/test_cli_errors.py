@@ -73,6 +73,11 @@ def not_a_run(tmp: Path) -> None:
     (tmp / "foreign" / "actor.safetensors").write_bytes(b"")
 
 
+def recipe_file(text: str) -> Callable[[Path], None]:
+    """A setup writing ``text`` into the case's ``recipe.json``."""
+    return lambda tmp: (tmp / "recipe.json").write_text(text)
+
+
 #: Cases, as tuples of the fields of ``Case``.
 TRAINING_CASES = [
     ("twin.train", ["--init-from", "nobody", "--out", "{tmp}/run"], "unknown policy 'nobody'"),
@@ -96,6 +101,20 @@ TRAINING_CASES = [
         actors,
     ),
     ("twin.train", ["--randomize", "narrow", "--out", "{tmp}/run"], "unknown box 'narrow'"),
+    ("twin.train", ["--config", "{tmp}/gone.json", "--out", "{tmp}/run"], "gone.json"),
+    (
+        "twin.train",
+        ["--config", "{tmp}/notes.txt", "--out", "{tmp}/run"],
+        "notes.txt is not a recipe (JSON)",
+        text_file,
+    ),
+    *(
+        ("twin.train", ["--config", "{tmp}/recipe.json"], message, recipe_file(text))
+        for text, message in [
+            ('{"agent": {"total_steps": 5}}', "recipe.json: agent: DDPGConfig.total_steps is set"),
+            ('{"agent": {"updates_per_step": 0}}', "updates_per_step must be a positive int"),
+        ]
+    ),
     ("twin.train", ["--model", "middle_rod", "--out", "{tmp}/run"], "middle_rod"),
     ("twin.train", ["--model", "{tmp}/missing.xml"], "missing.xml"),
     (  # an MJCF file of another model: dm_control's cart-pole has no joint cart_slide
@@ -178,6 +197,18 @@ RECORDING_CASES = [
         "chirp_s must be >= 0",
     ),
 ]
+TUNE = ["--models", "short_rod", "--storage", "sqlite:///{tmp}/s.db", "--out", "{tmp}"]
+
+
+def tune_study(tmp: Path) -> None:
+    """A study in {tmp}/s.db started with one seed of the short rod."""
+    import optuna
+
+    study = optuna.create_study(storage=f"sqlite:///{tmp}/s.db", study_name="co3620")
+    settings = {"models": ["short_rod"], "seeds": 1, "minutes": 5.0}
+    study.set_user_attr("settings", settings | {"eval_every_minutes": 1.0, "eval_seconds": 20.0})
+
+
 ROBUSTNESS = ["--policy", "energy_lqr", "--rigs", "1", "--seconds", "0.1", "--out", "{tmp}/out"]
 ROLLOUT = ["--policy", "long_rod", "--seconds", "0.1", "--out", "{tmp}/out"]
 EVALUATION_CASES = [
@@ -244,6 +275,7 @@ EVALUATION_CASES = [
     ),
     ("eval.study", ["--out", "{tmp}", "--seeds", "0"], "argument --seeds: must be an int > 0"),
     ("eval.study", ["--out", "{tmp}", "--workers", "0"], "argument --workers"),
+    ("eval.study", ["--out", "{tmp}", "--address", "auto"], "--address needs --backend ray"),
     (
         "eval.study",
         ["--out", "{tmp}", "--train-arg=--agent=kappa=2"],
@@ -254,6 +286,19 @@ EVALUATION_CASES = [
         "eval.study",
         ["--out", "{tmp}", "--train-arg=--control=reward=best"],
         "--train-arg: argument --control: unknown reward 'best'; known: report, tracking",
+    ),
+    ("eval.study", ["--out", "{tmp}", "--train-arg=--config={tmp}/gone.json"], "gone.json"),
+    ("eval.tune", ["--trials", "0"], "argument --trials: must be an int > 0"),
+    ("eval.tune", ["--eval-every", "0"], "argument --eval-every: must be a float > 0"),
+    ("eval.tune", ["--seed", "-1"], "argument --seed: must be an int >= 0"),
+    ("eval.tune", [*TUNE, "--models", "middle_rod"], "unknown model 'middle_rod'"),
+    ("eval.tune", [*TUNE, "--storage", "bogus://x"], "--storage bogus://x: "),
+    (
+        "eval.tune",
+        [*TUNE, "--seeds", "2"],
+        "runs {'models': ['short_rod'], 'seeds': 1, 'minutes': 5.0, 'eval_every_minutes': 1.0, "
+        "'eval_seconds': 20.0}, not {'models': ['short_rod'], 'seeds': 2,",
+        tune_study,
     ),
     ("eval.reward_map", ["--out", "{tmp}/notes.txt/map.png"], "notes.txt", text_file),
     ("eval.bench", ["env", "--steps", "0"], "argument --steps: must be an int > 0"),
@@ -281,6 +326,8 @@ EVALUATION_CASES = [
     ),
     ("twin.can.bench", ["--seconds", "0"], "argument --seconds: must be a float > 0"),
     ("twin.can.bench", ["--seconds", "1"], "1 s are too short to measure"),
+    ("twin.can.bench", ["--agent", "updates_per_step=0"], "updates_per_step must be a positive"),
+    ("twin.can.bench", ["--config", "{tmp}/gone.json"], "gone.json"),
     ("twin.can.bench", ["--model", "{tmp}/pendulum.xml"], "no joint 'cart_slide'", plain_pendulum),
     ("agents.bench", ["--updates", "0"], "argument --updates: must be an int > 0"),
     ("twin.train", ["--model", "{tmp}/gone.xml", "--out", "{tmp}/run"], "gone.xml' does not exist"),

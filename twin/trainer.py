@@ -1,4 +1,4 @@
-"""The training loop, as on the rig: one continuous run, one DDPG update per control step.
+"""The training loop, as on the rig: one continuous run, DDPG updates at every control step.
 
 A ``Trainer`` takes the run's steps from a ``StepSource``: the twin and the agent in one loop
 (``DirectSource``), or the rig's protocol over a simulated bus (twin.can.link.CanSource). It
@@ -121,7 +121,8 @@ class StepSource(abc.ABC):
 
     @abc.abstractmethod
     def step(self, k: int) -> Step:
-        """Training step k: the agent acts with noise, the transition is stored, one update;
+        """Training step k: the agent acts with noise, the transition is stored, the agent's
+        updates (DDPG.train_step);
         RunStopped (twin.cli) if the source cannot go on (the trainer then saves the run)."""
 
     @abc.abstractmethod
@@ -181,10 +182,7 @@ class DirectSource(StepSource):
         time_step = self.env.step(action)
         observation = time_step.observation
         agent.memory.add(features, action, time_step.reward, observation["features"])
-        losses, updates = np.zeros(2), 0
-        if len(agent.memory) >= agent.config.batch_size:
-            info = agent.update(k)
-            losses, updates = np.array([info["critic_loss"], info["actor_loss"]]), 1
+        losses, updates = agent.train_step(k)
         row = training_log.step_row(observation, float(action[0]), time_step.reward)
         if self.restarts(time_step):
             observation = self.env.reset().observation
@@ -247,6 +245,13 @@ class Trainer:
     def run(self, out: Path, progress: bool = True) -> None:
         """Train to the end (from where a restored trainer stands), writing into ``out``; a
         source that stops (RunStopped) leaves a checkpoint at the step it stopped in."""
+        for _ in self.run_by_trials(out, progress):
+            pass
+
+    def run_by_trials(self, out: Path, progress: bool = True) -> Iterator[dict]:
+        """``run``, pausing after each noise-free trial to yield its entry in ``trials`` (for
+        a search that prunes on them, eval.tune); a caller that stops iterating ends the run
+        there, without its final outputs."""
         out.mkdir(parents=True, exist_ok=True)
         self._write_config(out)
         bar = tqdm(
@@ -255,7 +260,7 @@ class Trainer:
         self.source.show_wait = bar.set_description_str
         with self.source.running(out):
             try:
-                self._train(out, bar)
+                yield from self._train(out, bar)
             except RunStopped as stop:
                 raise self._saved_on(stop, out) from None
             finally:
@@ -268,8 +273,9 @@ class Trainer:
         self.agent.save_actor(out / "actor.safetensors")
         self.agent.save_agent(out / "agent.safetensors")
 
-    def _train(self, out: Path, bar: tqdm) -> None:
-        """The steps to the end, with the minutes' metrics, the trials and the checkpoints."""
+    def _train(self, out: Path, bar: tqdm) -> Iterator[dict]:
+        """The steps to the end, with the minutes' metrics, the trials (each yielded) and the
+        checkpoints."""
         c, dt_s, steps = self.config, self.control.dt_s, self.steps
         every_eval = steps_in(c.eval_every_minutes, dt_s)
         every_checkpoint = steps_in(c.checkpoint_every_minutes, dt_s)
@@ -284,6 +290,7 @@ class Trainer:
                 bar.set_postfix_str(training_log.progress_text(self.minutes[-1]), refresh=False)
             if self.step % every_eval == 0 or self.step == steps:
                 self.evaluate()
+                yield self.trials[-1]
             if self.step % every_checkpoint == 0 and self.step < steps:
                 self.save_checkpoint(out)
                 training_log.write_outputs(out, self)
