@@ -4,9 +4,10 @@ Three kinds share one layout, each a superset of the one before, so that the act
 from any of them:
 
 - "actor": actor.{i}.weight / actor.{i}.bias (what the rig's controller needs),
-- "agent": plus critic.*,
-- "training-state": plus target_actor.*, target_critic.*, the Adam moments, the replay
-  memory rows and, as JSON, the Adam step counts, memory index/size, RNG states and counters.
+- "agent": plus critic.* (and critic2.* with twin critics),
+- "training-state": plus target_actor.*, target_critic.* (target_critic2.*), the Adam moments,
+  the replay memory rows and, as JSON, the Adam step counts, memory index/size, RNG states and
+  counters.
 
 Files are written to a temporary file in the target directory and renamed over the target,
 so a reader never sees a half-written checkpoint. Nothing is pickled.
@@ -47,17 +48,26 @@ class Checkpoint:
     state: dict[str, Any]
 
 
+def critic_names(config: DDPGConfig) -> tuple[str, ...]:
+    """The critics of an agent of `config`: critic, and critic2 with twin critics."""
+    return ("critic", "critic2") if config.twin_critics else ("critic",)
+
+
 def expected_shapes(config: DDPGConfig, kind: str) -> dict[str, tuple[int, ...]]:
     """Every tensor name a checkpoint of `kind` holds, with its shape under `config`."""
     if kind not in (ACTOR, AGENT, TRAINING_STATE):
         raise ValueError(f"unknown checkpoint kind {kind!r}")
     shapes = tensor_shapes("actor", config.actor_sizes)
+    critics = critic_names(config)
     if kind in (AGENT, TRAINING_STATE):
-        shapes |= tensor_shapes("critic", config.critic_sizes)
+        for critic in critics:
+            shapes |= tensor_shapes(critic, config.critic_sizes)
     if kind == TRAINING_STATE:
         shapes |= tensor_shapes("target_actor", config.actor_sizes)
-        shapes |= tensor_shapes("target_critic", config.critic_sizes)
-        for net, sizes in (("actor", config.actor_sizes), ("critic", config.critic_sizes)):
+        for critic in critics:
+            shapes |= tensor_shapes(f"target_{critic}", config.critic_sizes)
+        sizes_of = {"actor": config.actor_sizes} | dict.fromkeys(critics, config.critic_sizes)
+        for net, sizes in sizes_of.items():
             shapes[f"adam.{net}.exp_avg"] = (param_count(sizes),)
             shapes[f"adam.{net}.exp_avg_sq"] = (param_count(sizes),)
         width = ReplayMemory.row_width(config.obs_dim, config.action_dim)

@@ -16,9 +16,11 @@ class DDPGConfig:
     layer, so the actor has 2 hidden layers of 128 and the critic 4 hidden layers of 200.
     The critic sees the observation and the action concatenated at its input.
 
-    The options after the table's values are departures from the report (None/False/1 is the
+    The options after the table's values are departures from the report (None/False/0/1 is the
     report's recipe): the bounded actor output is on by default because the linear output
-    diverged in simulation (recipe-findings §2); the others are for experiments.
+    diverged in simulation (recipe-findings §2); the others are for experiments, among them
+    TD3's three parts (Fujimoto et al. 2018: twin critics, target policy smoothing, a delayed
+    actor), which keep several updates per control step stable.
     """
 
     obs_dim: int = 8  # dim(o), eq. obs_design
@@ -43,13 +45,24 @@ class DDPGConfig:
     critic_grad_clip_norm: float | None = None  # max ‖∇_{w_q} J_q‖₂; None: no clipping (report)
     huber_critic_loss: bool = False  # J_q with Huber (δ = 1); False: squared errors (report)
     updates_per_step: int = 1  # passes of the Alg.'s training part per control step (report: 1)
+    twin_critics: bool = False  # TD3's clipped double-Q: target min(q̃_1, q̃_2); False: one critic
+    target_noise_sigma: float = 0.0  # σ̃ of TD3's target smoothing ã' = p̃(o') + ε̃; 0: none
+    target_noise_clip: float = 0.5  # c: ε̃ ~ N(0, σ̃²) clipped to ±c (action units)
+    actor_delay: int = 1  # TD3's policy delay: actor and targets step every actor_delay-th update
     seed: int = 0
 
     def __post_init__(self) -> None:
         for name in ("actor_hidden", "critic_hidden"):  # JSON gives lists
             if isinstance(getattr(self, name), list):
                 object.__setattr__(self, name, tuple(getattr(self, name)))
-        for name in ("obs_dim", "batch_size", "memory_size", "total_steps", "updates_per_step"):
+        for name in (
+            "obs_dim",
+            "batch_size",
+            "memory_size",
+            "total_steps",
+            "updates_per_step",
+            "actor_delay",
+        ):
             _require(
                 self,
                 _is_int(getattr(self, name)) and getattr(self, name) > 0,
@@ -102,7 +115,20 @@ class DDPGConfig:
         for name in ("actor_output_bound", "critic_grad_clip_norm"):
             value = getattr(self, name)
             _require(self, value is None or (_is_real(value) and value > 0), name, "None or > 0")
-        _require(self, isinstance(self.huber_critic_loss, bool), "huber_critic_loss", "a bool")
+        for name in ("huber_critic_loss", "twin_critics"):
+            _require(self, isinstance(getattr(self, name), bool), name, "a bool")
+        _require(
+            self,
+            _is_real(self.target_noise_sigma) and self.target_noise_sigma >= 0,
+            "target_noise_sigma",
+            ">= 0",
+        )
+        _require(
+            self,
+            _is_real(self.target_noise_clip) and self.target_noise_clip > 0,
+            "target_noise_clip",
+            "> 0",
+        )
         _require(self, _is_int(self.seed) and self.seed >= 0, "seed", "an int >= 0")
 
     @property

@@ -13,6 +13,19 @@ pass over the 2|B| rows [(o, a); (o, p̂(o))] (see agents/mlp.py); the J_p rows 
 ∂J_p/∂a to the actor and add nothing to ∇_{w_q}. d is the transition's
 discount (1, or 0 across a reset); the report's continuing task has d = 1 throughout.
 
+TD3's three parts (Fujimoto et al. 2018) are options of DDPGConfig, all off by default:
+
+- `twin_critics`: critics q̂_1, q̂_2 with their own targets and Adam; the target is
+  r + γ·d·min(q̃_1, q̃_2)(o', ã'), both regress on it (J_q1 + J_q2), and J_p uses q̂_1 alone.
+  q̂_1 keeps the fused pass; q̂_2 sees only the (o, a) rows.
+- `target_noise_sigma`, `target_noise_clip`: target policy smoothing,
+  ã' = clip(p̃(o') + clip(ε̃, -c, c), -bound, bound) with ε̃ ~ N(0, σ̃²) from a seeded
+  Generator (no clip on ã' with a linear actor output); without it ã' = p̃(o').
+- `actor_delay`: the actor's step and the soft updates of all targets happen on every
+  actor_delay-th update only (update_count % actor_delay == 0, counting from 1 as TD3), the
+  critics' on every update. When the actor steps, its gradient still uses q̂_1 before q̂_1's
+  step, as above.
+
 torch runs with one thread (set in the constructor, for the whole process): these matrices
 are small, and a second thread on a 2-core machine under load made them 6-10 times slower
 (libraries.md).
@@ -50,7 +63,9 @@ class DDPG:
     ) -> None:
         torch.set_num_threads(1)
         self.config = config = config if config is not None else DDPGConfig()
-        init_seed, memory_seed, noise_seed = np.random.SeedSequence(config.seed).spawn(3)
+        # The first three children are those of spawn(3): the target noise changed no other seed.
+        seeds = np.random.SeedSequence(config.seed).spawn(4)
+        init_seed, memory_seed, noise_seed, target_noise_seed = seeds
         init_rng = np.random.default_rng(init_seed)
 
         def network(sizes: tuple[int, ...], output_bound: float | None) -> MLP:
@@ -58,11 +73,17 @@ class DDPG:
             return MLP(sizes, config.leaky_alpha, output_bound, params)
 
         self.actor = network(config.actor_sizes, config.actor_output_bound)
-        self.critic = network(config.critic_sizes, None)
+        # Critic 2 is drawn after the actor and critic 1, so that without it the init is as before.
+        self.critics = tuple(
+            network(config.critic_sizes, None) for _ in checkpoint.critic_names(config)
+        )
         self.target_actor = self.actor.copy()  # w̃_p <- w_p
-        self.target_critic = self.critic.copy()  # w̃_q <- w_q
+        self.target_critics = tuple(critic.copy() for critic in self.critics)  # w̃_q <- w_q
         self.actor_adam = FlatAdam(self.actor.params, self.actor.grad)
-        self.critic_adam = FlatAdam(self.critic.params, self.critic.grad)
+        self.critic_adams = tuple(FlatAdam(critic.params, critic.grad) for critic in self.critics)
+        # Critic 1, which the actor's cost uses (the only critic without twin critics).
+        self.critic, self.target_critic = self.critics[0], self.target_critics[0]
+        self.critic_adam = self.critic_adams[0]
         self.actor_lr = LinearSchedule(
             config.actor_lr_init, config.actor_lr_final, config.total_steps
         )
@@ -71,6 +92,7 @@ class DDPG:
         )
         self.sigma = LinearSchedule(config.ou_sigma_init, config.ou_sigma_final, config.total_steps)
         self.noise = OUNoise(config.ou_mu, config.dt_s, noise_seed)
+        self.target_noise_rng = np.random.default_rng(target_noise_seed)  # ε̃ of the smoothing
         numpy_params = self.actor.params.numpy()
         self.memory = ReplayMemory(
             config.memory_size, config.obs_dim, config.action_dim, memory_seed, numpy_params.dtype
@@ -80,6 +102,10 @@ class DDPG:
             numpy_params, config.actor_sizes, config.leaky_alpha, config.actor_output_bound
         )
         self.update_count = 0
+        self._soft_updated = [
+            (self.target_actor, self.actor),
+            *zip(self.target_critics, self.critics, strict=True),
+        ]
         self._work = _Workspace(self, dtype)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -97,41 +123,45 @@ class DDPG:
     def update(self, step: int) -> dict[str, float]:
         """One training pass of the Alg. on a batch from `memory`, learning rates at `step`.
 
-        Returns J_q, J_p (= -mean q̂ of the policy) and both learning rates as floats. On the
-        CPU a float costs no device sync; the two extra reductions are about 1 % of an update.
+        Returns J_q (with twin critics the mean of J_q1 and J_q2), J_p (= -mean q̂_1 of the
+        policy, also on updates where the actor does not step) and both learning rates as
+        floats. On the CPU a float costs no device sync; the two extra reductions are about
+        1 % of an update.
         """
         config, work = self.config, self._work
         work.fill(self.memory)
+        self.update_count += 1
+        actor_steps = self.update_count % config.actor_delay == 0
 
-        # Estimation target r + γ·d·q̂_{w̃_q}(o_{k+1}, p̂_{w̃_p}(o_{k+1})).
+        # Estimation target r + γ·d·min_i q̂_{w̃_q,i}(o_{k+1}, ã_{k+1}), ã = p̂_{w̃_p}(o_{k+1}) (+ ε̃).
         work.next_input_action.copy_(work.target_actor.forward())
-        work.target_critic.forward()
-        torch.addcmul(work.reward, work.discount, work.next_q, value=config.gamma, out=work.target)
+        if config.target_noise_sigma > 0:
+            work.smooth_next_action(self.target_noise_rng, config)
+        next_q = work.next_value()
+        torch.addcmul(work.reward, work.discount, next_q, value=config.gamma, out=work.target)
 
-        # One critic pass over [(o, a); (o, p̂_{w_p}(o))]: J_q on the first half, J_p on the second.
+        # One pass of critic 1 over [(o, a); (o, p̂_{w_p}(o))]: J_q on the first half, J_p on the
+        # second; critic 2 on the (o, a) rows.
         work.input_policy_action.copy_(work.actor.forward())
-        work.critic.forward()
-        td_error = torch.sub(work.q_sampled, work.target, out=work.td_error)
-        if config.huber_critic_loss:
-            torch.clamp(td_error, -HUBER_DELTA, HUBER_DELTA, out=work.grad_q_sampled)
-            work.grad_q_sampled.mul_(1.0 / config.batch_size)
-            critic_loss = functional.huber_loss(td_error, work.zeros, delta=HUBER_DELTA).item()
-        else:
-            torch.mul(td_error, 2.0 / config.batch_size, out=work.grad_q_sampled)
-            critic_loss = td_error.dot(td_error).item() / config.batch_size
-        work.critic.backward()
-        work.actor.backward()
-        if config.critic_grad_clip_norm is not None:
-            _clip_norm_(self.critic.grad, config.critic_grad_clip_norm)
+        critic_loss = 0.0
+        for i, critic_pass in enumerate(work.critics):
+            critic_pass.forward()
+            critic_loss += work.critic_cost(i, config.huber_critic_loss)
+            critic_pass.backward()
+        if actor_steps:
+            work.actor.backward()
 
         critic_lr, actor_lr = self.critic_lr(step), self.actor_lr(step)
-        self.critic_adam.step(critic_lr)
-        self.actor_adam.step(actor_lr)
-        self.target_actor.params.lerp_(self.actor.params, config.kappa)
-        self.target_critic.params.lerp_(self.critic.params, config.kappa)
-        self.update_count += 1
+        for critic, adam in zip(self.critics, self.critic_adams, strict=True):
+            if config.critic_grad_clip_norm is not None:
+                _clip_norm_(critic.grad, config.critic_grad_clip_norm)
+            adam.step(critic_lr)
+        if actor_steps:
+            self.actor_adam.step(actor_lr)
+            for target, net in self._soft_updated:
+                target.params.lerp_(net.params, config.kappa)
         return {
-            "critic_loss": critic_loss,
+            "critic_loss": critic_loss / len(self.critics),
             "actor_loss": -work.q_policy.mean().item(),
             "critic_lr": critic_lr,
             "actor_lr": actor_lr,
@@ -153,8 +183,8 @@ class DDPG:
         checkpoint.write(path, checkpoint.ACTOR, self.config, self._named("actor"))
 
     def save_agent(self, path: str | os.PathLike[str]) -> None:
-        """Actor and critic weights, for `DDPG.load` and `agents.load_actor`."""
-        tensors = self._named("actor", "critic")
+        """Actor and critic(s) weights, for `DDPG.load` and `agents.load_actor`."""
+        tensors = self._named("actor", *checkpoint.critic_names(self.config))
         checkpoint.write(path, checkpoint.AGENT, self.config, tensors)
 
     @classmethod
@@ -166,9 +196,12 @@ class DDPG:
         return agent
 
     def start_from(self, path: str | os.PathLike[str]) -> bool:
-        """Start from the actor, and the critic where saved, of any checkpoint (a prior),
-        targets equal to them; the rest (Adam, memory, noise) stays fresh. True if a critic
-        was loaded. CheckpointError if its networks are not shaped as this agent's."""
+        """Start from the actor, and the critic(s) where saved, of any checkpoint (a prior),
+        targets equal to them; the rest (Adam, memory, noise) stays fresh. True if critics
+        were loaded (of a prior with twin critics, critic 1 alone for an agent without).
+        CheckpointError if its networks are not shaped as this agent's, or if this agent has
+        twin critics and the prior one critic (a second critic would be a copy of the first,
+        or untrained under the min: start from its actor file instead)."""
         ckpt = checkpoint.read(
             path, (checkpoint.ACTOR, checkpoint.AGENT, checkpoint.TRAINING_STATE)
         )
@@ -181,13 +214,19 @@ class DDPG:
                     f"{os.fspath(path)}: its {field} is {getattr(theirs, field)}, this agent's "
                     f"{getattr(mine, field)}"
                 )
+        if ckpt.kind != checkpoint.ACTOR and mine.twin_critics and not theirs.twin_critics:
+            raise checkpoint.CheckpointError(
+                f"{os.fspath(path)}: it holds one critic, this agent has twin critics; start "
+                "from an actor file (kind actor) or a checkpoint with twin critics"
+            )
         return self._start_from(ckpt)
 
     def _start_from(self, ckpt: checkpoint.Checkpoint) -> bool:
         with_critic = ckpt.kind != checkpoint.ACTOR
         pairs = [("actor", self.actor, self.target_actor)]
         if with_critic:
-            pairs.append(("critic", self.critic, self.target_critic))
+            names = checkpoint.critic_names(self.config)
+            pairs += zip(names, self.critics, self.target_critics, strict=True)
         for name, net, target in pairs:
             net.params.copy_(_joined(ckpt, name, net))
             target.params.copy_(net.params)
@@ -195,19 +234,17 @@ class DDPG:
 
     def save_training_state(self, path: str | os.PathLike[str]) -> None:
         """Everything `load_training_state` needs to continue bit-identically."""
-        tensors = self._named("actor", "critic", "target_actor", "target_critic")
-        for name, adam in (("actor", self.actor_adam), ("critic", self.critic_adam)):
+        tensors = self._named(*self._networks())
+        for name, adam in self._adams().items():
             tensors[f"adam.{name}.exp_avg"] = adam.exp_avg.numpy()
             tensors[f"adam.{name}.exp_avg_sq"] = adam.exp_avg_sq.numpy()
         tensors["memory.data"] = self.memory.data
         state = {
             "update_count": self.update_count,
-            "adam_steps": {
-                "actor": self.actor_adam.steps.item(),
-                "critic": self.critic_adam.steps.item(),
-            },
+            "adam_steps": {name: adam.steps.item() for name, adam in self._adams().items()},
             "memory": self.memory.get_state(),
             "noise": self.noise.get_state(),
+            "target_noise": self.target_noise_rng.bit_generator.state,
         }
         checkpoint.write(path, checkpoint.TRAINING_STATE, self.config, tensors, state)
 
@@ -218,22 +255,29 @@ class DDPG:
         agent = cls(ckpt.config, _dtype(ckpt))
         for name, net in agent._networks().items():
             net.params.copy_(_joined(ckpt, name, net))
-        for name, adam in (("actor", agent.actor_adam), ("critic", agent.critic_adam)):
+        for name, adam in agent._adams().items():
             adam.exp_avg.copy_(torch.from_numpy(ckpt.tensors[f"adam.{name}.exp_avg"]))
             adam.exp_avg_sq.copy_(torch.from_numpy(ckpt.tensors[f"adam.{name}.exp_avg_sq"]))
             adam.steps.fill_(ckpt.state["adam_steps"][name])
         agent.memory.set_state(ckpt.tensors["memory.data"], ckpt.state["memory"])
         agent.noise.set_state(ckpt.state["noise"])
+        if "target_noise" in ckpt.state:  # files written before the option have none (σ̃ = 0)
+            agent.target_noise_rng.bit_generator.state = ckpt.state["target_noise"]
         agent.update_count = int(ckpt.state["update_count"])
         return agent
 
     def _networks(self) -> dict[str, MLP]:
-        return {
-            "actor": self.actor,
-            "critic": self.critic,
-            "target_actor": self.target_actor,
-            "target_critic": self.target_critic,
-        }
+        """Every network by its checkpoint name: actor, critic(s) and their targets."""
+        networks = {"actor": self.actor, "target_actor": self.target_actor}
+        names = checkpoint.critic_names(self.config)
+        for name, critic, target in zip(names, self.critics, self.target_critics, strict=True):
+            networks |= {name: critic, f"target_{name}": target}
+        return networks
+
+    def _adams(self) -> dict[str, FlatAdam]:
+        """Each trained network's Adam by the network's checkpoint name."""
+        names = checkpoint.critic_names(self.config)
+        return {"actor": self.actor_adam} | dict(zip(names, self.critic_adams, strict=True))
 
     def _named(self, *names: str) -> dict[str, np.ndarray]:
         networks = self._networks()
@@ -244,17 +288,18 @@ class DDPG:
 
 
 class _Workspace:
-    """Preallocated batch tensors, the four network passes wired to them, and fixed views.
+    """Preallocated batch tensors, the network passes wired to them, and fixed views.
 
     Built once, so that `update` allocates and slices nothing. `batch_numpy` receives the
-    sampled rows [o | a | r | d | o']; `critic_input` is the fused critic batch
-    [(o, a); (o, p̂(o))]; `grad_q` is ∂J/∂q̂ for it, whose second half is the constant
-    ∂J_p/∂q̂ = -1/|B|.
+    sampled rows [o | a | r | d | o']; `critic_input` is critic 1's fused batch
+    [(o, a); (o, p̂(o))], whose first half is critic 2's input; `grad_q` is ∂J/∂q̂_1 for it,
+    whose second half is the constant ∂J_p/∂q̂_1 = -1/|B|.
     """
 
     def __init__(self, agent: DDPG, dtype: torch.dtype) -> None:
         memory, batch_size = agent.memory, agent.config.batch_size
         obs_dim, input_dim = memory.obs.stop, memory.obs_action.stop
+        self.batch_size = batch_size
         self.batch_numpy = np.zeros((batch_size, memory.data.shape[1]), memory.data.dtype)
         batch = torch.from_numpy(self.batch_numpy)
         obs, next_obs = batch[:, memory.obs], batch[:, memory.next_obs]
@@ -262,6 +307,8 @@ class _Workspace:
         self.discount = batch[:, memory.discount]
         next_input = torch.zeros((batch_size, input_dim), dtype=dtype)
         self.next_input_action = next_input[:, obs_dim:]
+        self.noise_numpy = np.zeros((batch_size, input_dim - obs_dim), memory.data.dtype)
+        self.noise = torch.from_numpy(self.noise_numpy)  # ε̃ of the target smoothing
         critic_input = torch.zeros((2 * batch_size, input_dim), dtype=dtype)
         self.input_policy_action = critic_input[batch_size:, obs_dim:]
         self._copies = [  # (destination, source) for each batch
@@ -270,25 +317,58 @@ class _Workspace:
             (critic_input[batch_size:, :obs_dim], obs),
         ]
         self.target = torch.zeros(batch_size, dtype=dtype)
-        self.td_error = torch.zeros(batch_size, dtype=dtype)
         self.zeros = torch.zeros(batch_size, dtype=dtype)
         grad_q = torch.full((2 * batch_size, 1), -1.0 / batch_size, dtype=dtype)
-        self.grad_q_sampled = grad_q[:batch_size, 0]
 
         self.target_actor = agent.target_actor.batch_pass(next_obs)
-        self.target_critic = agent.target_critic.batch_pass(next_input)
-        self.critic = agent.critic.batch_pass(critic_input, batch_size, grad_q)
-        grad_policy_action = self.critic.grad_input[:, obs_dim:]  # ∂J_p/∂p̂(o)
+        self.target_critics = [target.batch_pass(next_input) for target in agent.target_critics]
+        critic = agent.critic.batch_pass(critic_input, batch_size, grad_q)
+        sampled_input = critic_input[:batch_size]
+        others = [net.batch_pass(sampled_input, batch_size) for net in agent.critics[1:]]
+        self.critics = [critic, *others]
+        grad_policy_action = critic.grad_input[:, obs_dim:]  # ∂J_p/∂p̂(o)
         self.actor = agent.actor.batch_pass(obs, batch_size, grad_policy_action)
-        self.next_q = self.target_critic.y[:, 0]
-        self.q_sampled = self.critic.y[:batch_size, 0]
-        self.q_policy = self.critic.y[batch_size:, 0]
+        self.q_sampled = [critic_pass.y[:batch_size, 0] for critic_pass in self.critics]
+        self.grad_q_sampled = [grad_q[:batch_size, 0]] + [p.grad_output[:, 0] for p in others]
+        self.td_errors = [torch.zeros(batch_size, dtype=dtype) for _ in self.critics]
+        self.q_policy = critic.y[batch_size:, 0]
+        self._next_qs = [target.y[:, 0] for target in self.target_critics]
+        self.next_q = self._next_qs[0] if len(self._next_qs) == 1 else torch.zeros_like(self.target)
 
     def fill(self, memory: ReplayMemory) -> None:
         """Sample a batch and lay it out in the network inputs."""
         memory.sample(len(self.batch_numpy), out=self.batch_numpy)
         for destination, source in self._copies:
             destination.copy_(source)
+
+    def smooth_next_action(self, rng: np.random.Generator, config: DDPGConfig) -> None:
+        """ã' = clip(p̃(o') + clip(ε̃, -c, c), ±bound), ε̃ ~ N(0, σ̃²), in place of p̃(o')."""
+        rng.standard_normal(out=self.noise_numpy, dtype=self.noise_numpy.dtype)
+        self.noise.mul_(config.target_noise_sigma)
+        self.noise.clamp_(-config.target_noise_clip, config.target_noise_clip)
+        self.next_input_action.add_(self.noise)
+        if config.actor_output_bound is not None:
+            bound = config.actor_output_bound
+            self.next_input_action.clamp_(-bound, bound)
+
+    def next_value(self) -> torch.Tensor:
+        """q̃(o', ã') of the target critic, or min(q̃_1, q̃_2) with twin critics."""
+        for target in self.target_critics:
+            target.forward()
+        if len(self._next_qs) > 1:
+            torch.minimum(*self._next_qs, out=self.next_q)
+        return self.next_q
+
+    def critic_cost(self, i: int, huber: bool) -> float:
+        """J_q of critic i (after its forward pass), with ∂J_q/∂q̂_i written for its backward."""
+        td_error = torch.sub(self.q_sampled[i], self.target, out=self.td_errors[i])
+        grad = self.grad_q_sampled[i]
+        if huber:
+            torch.clamp(td_error, -HUBER_DELTA, HUBER_DELTA, out=grad)
+            grad.mul_(1.0 / self.batch_size)
+            return functional.huber_loss(td_error, self.zeros, delta=HUBER_DELTA).item()
+        torch.mul(td_error, 2.0 / self.batch_size, out=grad)
+        return td_error.dot(td_error).item() / self.batch_size
 
 
 def _clip_norm_(grad: torch.Tensor, max_norm: float) -> None:

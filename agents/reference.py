@@ -13,6 +13,7 @@ import torch
 from torch import nn
 from torch.nn import functional
 
+from agents.checkpoint import critic_names
 from agents.ddpg import DDPG, HUBER_DELTA
 from agents.dense import split_flat
 from agents.mlp import MLP
@@ -43,18 +44,22 @@ def _module(net: MLP) -> nn.Sequential:
 
 
 class AutogradDDPG:
-    """A copy of `agent` (weights, targets, memory with its RNG state) updated by autograd."""
+    """A copy of `agent` (weights, targets, memory and target noise with their RNG states,
+    update count) updated by autograd, TD3's options included."""
 
     def __init__(self, agent: DDPG) -> None:
         torch.set_num_threads(1)
         self.config = agent.config
-        self.actor, self.critic = _module(agent.actor), _module(agent.critic)
+        self.actor = _module(agent.actor)
+        self.critics = [_module(critic) for critic in agent.critics]
         self.target_actor = _module(agent.target_actor)
-        self.target_critic = _module(agent.target_critic)
+        self.target_critics = [_module(target) for target in agent.target_critics]
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters())
-        self.critic_optimizer = torch.optim.Adam(self.critic.parameters())
+        self.critic_optimizers = [torch.optim.Adam(critic.parameters()) for critic in self.critics]
         self.actor_lr, self.critic_lr = agent.actor_lr, agent.critic_lr
         self.memory = copy.deepcopy(agent.memory)
+        self.target_noise_rng = copy.deepcopy(agent.target_noise_rng)
+        self.update_count = agent.update_count
 
     def update(self, step: int) -> dict[str, float]:
         config, memory = self.config, self.memory
@@ -63,50 +68,70 @@ class AutogradDDPG:
         reward, discount = batch[:, memory.reward], batch[:, memory.discount]
         next_obs = batch[:, memory.next_obs]
         with torch.no_grad():
-            next_q = self.target_critic(torch.cat([next_obs, self.target_actor(next_obs)], 1))
-            target = reward + config.gamma * discount * next_q[:, 0]
-        q = self.critic(torch.cat([obs, action], 1))[:, 0]
-        if config.huber_critic_loss:
-            critic_loss = functional.huber_loss(q, target, delta=HUBER_DELTA)
-        else:
-            critic_loss = functional.mse_loss(q, target)
-        actor_loss = -self.critic(torch.cat([obs, self.actor(obs)], 1)).mean()
+            next_action = self.target_actor(next_obs)
+            if config.target_noise_sigma > 0:
+                shape = tuple(next_action.shape)
+                normal = self.target_noise_rng.standard_normal(shape, dtype=memory.data.dtype)
+                noise = config.target_noise_sigma * torch.from_numpy(normal)
+                clip = config.target_noise_clip
+                next_action = next_action + noise.clamp(-clip, clip)
+                if config.actor_output_bound is not None:
+                    bound = config.actor_output_bound
+                    next_action = next_action.clamp(-bound, bound)
+            next_input = torch.cat([next_obs, next_action], 1)
+            next_qs = [target(next_input)[:, 0] for target in self.target_critics]
+            next_q = torch.stack(next_qs).min(0).values
+            target = reward + config.gamma * discount * next_q
+        critic_losses = []
+        for critic in self.critics:
+            q = critic(torch.cat([obs, action], 1))[:, 0]
+            if config.huber_critic_loss:
+                critic_losses.append(functional.huber_loss(q, target, delta=HUBER_DELTA))
+            else:
+                critic_losses.append(functional.mse_loss(q, target))
+        actor_loss = -self.critics[0](torch.cat([obs, self.actor(obs)], 1)).mean()
+        self.update_count += 1
+        actor_steps = self.update_count % config.actor_delay == 0
 
-        self.critic_optimizer.zero_grad()
-        critic_loss.backward()
+        for optimizer in self.critic_optimizers:
+            optimizer.zero_grad()
+        sum(critic_losses).backward()
         self.actor_optimizer.zero_grad()
-        actor_loss.backward(inputs=list(self.actor.parameters()))
-        if config.critic_grad_clip_norm is not None:
-            nn.utils.clip_grad_norm_(self.critic.parameters(), config.critic_grad_clip_norm)
+        if actor_steps:
+            actor_loss.backward(inputs=list(self.actor.parameters()))
         critic_lr, actor_lr = self.critic_lr(step), self.actor_lr(step)
-        self.critic_optimizer.param_groups[0]["lr"] = critic_lr
-        self.actor_optimizer.param_groups[0]["lr"] = actor_lr
-        self.critic_optimizer.step()
-        self.actor_optimizer.step()
-        with torch.no_grad():
-            for net, target_net in (
-                (self.actor, self.target_actor),
-                (self.critic, self.target_critic),
-            ):
-                for param, target_param in zip(
-                    net.parameters(), target_net.parameters(), strict=True
+        for critic, optimizer in zip(self.critics, self.critic_optimizers, strict=True):
+            if config.critic_grad_clip_norm is not None:
+                nn.utils.clip_grad_norm_(critic.parameters(), config.critic_grad_clip_norm)
+            optimizer.param_groups[0]["lr"] = critic_lr
+            optimizer.step()
+        if actor_steps:
+            self.actor_optimizer.param_groups[0]["lr"] = actor_lr
+            self.actor_optimizer.step()
+            with torch.no_grad():
+                for net, target_net in zip(
+                    [self.actor, *self.critics],
+                    [self.target_actor, *self.target_critics],
+                    strict=True,
                 ):
-                    target_param.copy_((1 - config.kappa) * target_param + config.kappa * param)
+                    for param, target_param in zip(
+                        net.parameters(), target_net.parameters(), strict=True
+                    ):
+                        target_param.copy_((1 - config.kappa) * target_param + config.kappa * param)
         return {
-            "critic_loss": critic_loss.item(),
+            "critic_loss": sum(loss.item() for loss in critic_losses) / len(critic_losses),
             "actor_loss": actor_loss.item(),
             "critic_lr": critic_lr,
             "actor_lr": actor_lr,
         }
 
     def flat_params(self) -> dict[str, torch.Tensor]:
-        """Each network's parameters as one vector in the layout of agents.dense."""
-        networks = {
-            "actor": self.actor,
-            "critic": self.critic,
-            "target_actor": self.target_actor,
-            "target_critic": self.target_critic,
-        }
+        """Each network's parameters as one vector in the layout of agents.dense, by the
+        network's checkpoint name."""
+        networks = {"actor": self.actor, "target_actor": self.target_actor}
+        names = critic_names(self.config)
+        for name, critic, target in zip(names, self.critics, self.target_critics, strict=True):
+            networks |= {name: critic, f"target_{name}": target}
         return {
             name: torch.cat([p.detach().reshape(-1) for p in net.parameters()])
             for name, net in networks.items()

@@ -155,19 +155,38 @@ def filled_agent(config: DDPGConfig, dtype=torch.float32, transitions=300) -> DD
         {},
         {"actor_output_bound": None},
         {"huber_critic_loss": True, "critic_grad_clip_norm": 0.05},
+        {"twin_critics": True},
+        {"target_noise_sigma": 0.3},
+        {"target_noise_sigma": 0.5, "target_noise_clip": 0.2, "actor_output_bound": None},
+        {"actor_delay": 3},
+        {"twin_critics": True, "target_noise_sigma": 0.2, "actor_delay": 2},
+        {
+            "twin_critics": True,
+            "target_noise_sigma": 0.2,
+            "actor_delay": 2,
+            "huber_critic_loss": True,
+            "critic_grad_clip_norm": 0.05,
+        },
     ],
 )
 def test_updates_equal_the_autograd_reference(options, adam_path):
-    """Ten whole updates (both costs, Adam, targets) in float64, from the same batches."""
+    """Ten whole updates (both costs, Adam, targets) in float64, from the same batches; with
+    TD3's options alone and together (all networks, targets and critic 2 included)."""
     agent = filled_agent(DDPGConfig(seed=4, **options), torch.float64)
     reference = AutogradDDPG(agent)
     for step in range(10):
         ours, theirs = agent.update(step), reference.update(step)
         assert ours == pytest.approx(theirs, rel=1e-10, abs=1e-12)
-    for name, params in reference.flat_params().items():
+    networks = reference.flat_params()
+    assert networks.keys() == agent._networks().keys()
+    for name, params in networks.items():
         found = agent._networks()[name].params
         torch.testing.assert_close(found, params, rtol=0, atol=1e-11, msg=name)
         assert not torch.equal(found, DDPG(agent.config, torch.float64)._networks()[name].params)
+    assert agent.update_count == reference.update_count == 10
+    np.testing.assert_array_equal(
+        agent.target_noise_rng.standard_normal(3), reference.target_noise_rng.standard_normal(3)
+    )
 
 
 def test_the_clip_option_is_active_in_the_comparison():
