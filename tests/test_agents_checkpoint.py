@@ -1,5 +1,6 @@
 """Checkpoints, exact resume, seeding, and the numpy actor's views of the parameters."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -8,12 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from safetensors import safe_open
 from safetensors.numpy import load_file, save_file
 
 from agents import DDPG, DDPGConfig, NumpyActor, load_actor
 from agents import adam as adam_module
+from agents.checkpoint import CheckpointError
 
 SMALL = DDPGConfig(seed=3, memory_size=500, total_steps=1000)
+OBS = np.linspace(-0.5, 0.5, 8)
 
 
 def world_step(obs: np.ndarray, action: np.ndarray) -> tuple[float, np.ndarray]:
@@ -41,15 +45,17 @@ def trained() -> tuple[DDPG, np.ndarray]:
 
 def all_state(agent: DDPG) -> dict[str, np.ndarray]:
     arrays = {name: net.params.numpy().copy() for name, net in agent._networks().items()}
-    for name, adam in (("actor", agent.actor_adam), ("critic", agent.critic_adam)):
+    for name, adam in agent._adams().items():
         arrays[f"{name}.exp_avg"] = adam.exp_avg.numpy().copy()
         arrays[f"{name}.exp_avg_sq"] = adam.exp_avg_sq.numpy().copy()
+        arrays[f"{name}.steps"] = adam.steps.numpy().copy()
     arrays["memory"] = agent.memory.data.copy()
     return arrays
 
 
 def assert_same_state(a: DDPG, b: DDPG) -> None:
     expected, found = all_state(a), all_state(b)
+    assert found.keys() == expected.keys()
     for name in expected:
         np.testing.assert_array_equal(found[name], expected[name], err_msg=name)
     assert (a.memory.index, a.memory.size, a.update_count) == (
@@ -58,6 +64,7 @@ def assert_same_state(a: DDPG, b: DDPG) -> None:
         b.update_count,
     )
     assert a.noise.get_state() == b.noise.get_state()
+    assert a.target_noise_rng.bit_generator.state == b.target_noise_rng.bit_generator.state
 
 
 def test_resume_continues_bit_identically(trained, tmp_path):
@@ -70,6 +77,75 @@ def test_resume_continues_bit_identically(trained, tmp_path):
     train(resumed, obs, range(80, 100))
     assert_same_state(agent, resumed)
     np.testing.assert_array_equal(resumed.act(obs), agent.act(obs))
+
+
+TD3 = dataclasses.replace(SMALL, twin_critics=True, target_noise_sigma=0.2, actor_delay=2)
+
+
+def test_resume_with_td3s_parts_continues_bit_identically(tmp_path):
+    """Saved after an odd number of updates, between two steps of the delayed actor; `agent`
+    runs on uninterrupted."""
+    agent = DDPG(TD3)
+    obs = train(agent, OBS, range(81))
+    path = tmp_path / "state.safetensors"
+    agent.save_training_state(path)
+    assert {"critic2.0.weight", "target_critic2.0.weight", "adam.critic2.exp_avg"} <= set(
+        load_file(path)
+    )
+    resumed = DDPG.load_training_state(path)
+    assert_same_state(agent, resumed)
+    train(agent, obs, range(81, 101))
+    train(resumed, obs, range(81, 101))
+    assert_same_state(agent, resumed)
+    assert resumed.actor_adam.steps.item() == 50 and resumed.critic_adams[1].steps.item() == 101
+
+
+def test_twin_critics_are_saved_loaded_and_started_from(tmp_path):
+    agent = DDPG(TD3)
+    train(agent, OBS, range(40))
+    agent.save_agent(tmp_path / "agent.safetensors")
+    loaded = DDPG.load(tmp_path / "agent.safetensors")
+    for i in range(2):
+        np.testing.assert_array_equal(loaded.critics[i].params, agent.critics[i].params)
+        np.testing.assert_array_equal(loaded.target_critics[i].params, agent.critics[i].params)
+    assert not np.array_equal(agent.critics[0].params, agent.critics[1].params)
+    np.testing.assert_array_equal(load_actor(tmp_path / "agent.safetensors")(OBS), agent.act(OBS))
+
+    twin = DDPG(dataclasses.replace(TD3, seed=9))
+    assert twin.start_from(tmp_path / "agent.safetensors")
+    for i in range(2):
+        np.testing.assert_array_equal(twin.target_critics[i].params, agent.critics[i].params)
+    one = DDPG(dataclasses.replace(SMALL, seed=9))
+    assert one.start_from(tmp_path / "agent.safetensors")  # critic 1, against which it acted
+    np.testing.assert_array_equal(one.critic.params, agent.critic.params)
+
+    one.save_agent(tmp_path / "one.safetensors")
+    with pytest.raises(CheckpointError, match="holds one critic, this agent has twin critics"):
+        twin.start_from(tmp_path / "one.safetensors")
+    one.save_actor(tmp_path / "actor.safetensors")
+    assert not twin.start_from(tmp_path / "actor.safetensors")
+    np.testing.assert_array_equal(twin.actor.params, one.actor.params)
+
+
+def test_a_file_from_before_the_td3_options_loads_with_them_off(tmp_path):
+    """Its config has no TD3 fields and its state no target noise: DDPGConfig's defaults."""
+    agent = DDPG(SMALL)
+    obs = train(agent, OBS, range(30))
+    path = tmp_path / "state.safetensors"
+    agent.save_training_state(path)
+    with safe_open(path, framework="numpy") as file:
+        metadata = file.metadata()
+    td3_fields = ("twin_critics", "target_noise_sigma", "target_noise_clip", "actor_delay")
+    config = {k: v for k, v in json.loads(metadata["config"]).items() if k not in td3_fields}
+    state = json.loads(metadata["state"])
+    del state["target_noise"]
+    old = metadata | {"config": json.dumps(config), "state": json.dumps(state)}
+    save_file(load_file(path), path, metadata=old)
+    resumed = DDPG.load_training_state(path)
+    assert resumed.config == agent.config
+    train(agent, obs, range(30, 40))
+    train(resumed, obs, range(30, 40))
+    assert_same_state(agent, resumed)
 
 
 def test_resume_on_the_public_adam_path_continues_bit_identically(monkeypatch, tmp_path):

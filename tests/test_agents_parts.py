@@ -36,6 +36,8 @@ def test_the_config_holds_the_reports_values():
         None,
         False,
     )
+    td3 = (c.twin_critics, c.target_noise_sigma, c.target_noise_clip, c.actor_delay)
+    assert td3 == (False, 0.0, 0.5, 1)  # off: the report's DDPG
     assert DDPGConfig.from_json(c.to_json()) == c
     with pytest.raises(dataclasses.FrozenInstanceError):
         c.gamma = 0.9
@@ -59,6 +61,12 @@ def test_the_config_holds_the_reports_values():
         ("seed", -1),
         ("total_steps", 1.5),
         ("updates_per_step", 0),
+        ("twin_critics", 1),
+        ("target_noise_sigma", -0.1),
+        ("target_noise_sigma", float("nan")),
+        ("target_noise_clip", 0.0),
+        ("actor_delay", 0),
+        ("actor_delay", 2.0),
     ],
 )
 def test_invalid_config_values_name_the_field(field, value):
