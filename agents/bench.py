@@ -4,13 +4,15 @@
 
 Both agents start from the same weights and the same memory (random transitions); each
 figure is the best of R timings of N updates after a warm-up. Also times `act` (one
-observation, numpy) and one training step without an environment (`explore`,
-`memory.add`, `update`), the agent's share of a training step.
+observation, numpy), one training step without an environment (`explore`, `memory.add`,
+`update`), the agent's share of a training step, and the updates with TD3's parts
+(`TD3_VARIANTS`), whose cost a recipe with several updates per step pays.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -19,6 +21,14 @@ import numpy as np
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from agents.reference import AutogradDDPG
+
+#: Options of DDPGConfig timed beside the baseline: TD3's parts alone and together.
+TD3_VARIANTS = {
+    "twin_critics": {"twin_critics": True},
+    "actor_delay=2": {"actor_delay": 2},
+    "target_noise_sigma=0.2": {"target_noise_sigma": 0.2},
+    "all three": {"twin_critics": True, "actor_delay": 2, "target_noise_sigma": 0.2},
+}
 
 
 def best_rate(run: Callable[[int], object], n: int, repeats: int) -> float:
@@ -47,7 +57,8 @@ def filled_agent(config: DDPGConfig) -> DDPG:
 def benchmark_updates(
     n: int = 2000, repeats: int = 3, config: DDPGConfig | None = None
 ) -> dict[str, float]:
-    """Print and return updates/s of AutogradDDPG and DDPG, act() in µs, agent steps/s."""
+    """Print and return updates/s of AutogradDDPG and DDPG, act() in µs, agent steps/s, and
+    DDPG's updates/s with each of `TD3_VARIANTS` (under "td3_updates_per_s")."""
     config = config if config is not None else DDPGConfig()
     agent = filled_agent(config)
     rng = np.random.default_rng(0)
@@ -65,6 +76,11 @@ def benchmark_updates(
         "act_us": 1e6 / best_rate(lambda _: agent.act(obs), 20 * n, repeats),
         "agent_steps_per_s": best_rate(agent_step, n, repeats),
     }
+    td3 = {
+        name: best_rate(filled_agent(dataclasses.replace(config, **fields)).update, n, repeats)
+        for name, fields in TD3_VARIANTS.items()
+    }
+    results["td3_updates_per_s"] = td3
     speed_up = results["updates_per_s"] / results["autograd_updates_per_s"]
     print(f"DDPG updates, batch {config.batch_size}, one thread, best of {repeats} x {n}:")
     print(f"  plain autograd (agents.reference)  {results['autograd_updates_per_s']:8.0f} /s")
@@ -72,6 +88,9 @@ def benchmark_updates(
     print(f"  agents.DDPG                        {ours:8.0f} /s  x{speed_up:.2f}")
     print(f"  agents.DDPG.act, one observation   {results['act_us']:8.1f} µs")
     print(f"  explore + memory.add + update      {results['agent_steps_per_s']:8.0f} /s")
+    print("  agents.DDPG with TD3's parts:")
+    for name, rate in td3.items():
+        print(f"    {name:<31}  {rate:8.0f} /s  x{rate / ours:.2f} of agents.DDPG")
     return results
 
 

@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from agents import DDPG, DDPGConfig
+from agents.bench import TD3_VARIANTS, benchmark_updates
 from agents.dense import glorot_uniform
 
 SMALL = DDPGConfig(
@@ -135,3 +136,11 @@ def test_the_target_noise_is_clipped_to_c_and_the_action_to_the_bound():
     action = agent._work.next_input_action.numpy()
     assert np.abs(action).max() == 0.2 and (np.abs(action) == 0.2).mean() > 0.5
     assert np.abs(agent._work.noise.numpy()).max() > 0.5  # the action clip, not the noise's
+
+
+def test_the_bench_times_each_part_beside_the_baseline(capsys):
+    results = benchmark_updates(3, 1, dataclasses.replace(SMALL, batch_size=8))
+    assert results["td3_updates_per_s"].keys() == TD3_VARIANTS.keys()
+    assert all(rate > 0 for rate in results["td3_updates_per_s"].values())
+    printed = capsys.readouterr().out
+    assert all(f"    {name} " in printed for name in TD3_VARIANTS)
