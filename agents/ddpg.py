@@ -53,7 +53,8 @@ HUBER_DELTA = 1.0  # of the optional Huber critic cost
 
 
 class DDPG:
-    """Actor p̂_{w_p}, critic q̂_{w_q}, their targets, Adam, the memory M and the OU noise.
+    """Actor p̂_{w_p}, critic q̂_{w_q} (two with twin critics), their targets, Adam, the memory M,
+    the OU noise and the target noise.
 
     `dtype` is float32 for training; the tests use float64 to compare with autograd.
     """
