@@ -49,6 +49,7 @@ class DDPGConfig:
     target_noise_sigma: float = 0.0  # σ̃ of TD3's target smoothing ã' = p̃(o') + ε̃; 0: none
     target_noise_clip: float = 0.5  # c: ε̃ ~ N(0, σ̃²) clipped to ±c (action units)
     actor_delay: int = 1  # TD3's policy delay: actor and targets step every actor_delay-th update
+    n_step: int = 1  # steps of a stored transition's return (agents.memory; report: 1)
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -62,6 +63,7 @@ class DDPGConfig:
             "total_steps",
             "updates_per_step",
             "actor_delay",
+            "n_step",
         ):
             _require(
                 self,

@@ -96,7 +96,13 @@ class DDPG:
         self.target_noise_rng = np.random.default_rng(target_noise_seed)  # ε̃ of the smoothing
         numpy_params = self.actor.params.numpy()
         self.memory = ReplayMemory(
-            config.memory_size, config.obs_dim, config.action_dim, memory_seed, numpy_params.dtype
+            config.memory_size,
+            config.obs_dim,
+            config.action_dim,
+            memory_seed,
+            numpy_params.dtype,
+            config.n_step,
+            config.gamma,
         )
         # Views of the actor's parameters: act() needs no copy after an update.
         self.policy = NumpyActor.from_flat(

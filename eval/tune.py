@@ -3,15 +3,16 @@ TrainConfig fields, each trial on Ray.
 
     python -m eval.tune --trials 40 --seeds 3 --minutes 5 --models long_rod short_rod
 
-A trial trains K seeds (0..K-1) of every model with the recipe it draws (``SPACE``,
-``suggest``), side by side in one Ray actor of one core, for M simulated minutes, with a
-noise-free trial from hanging rest every ``--eval-every`` simulated minutes; after each, the
-trial's score so far goes to Optuna, whose median pruner stops a trial that falls behind the
+A trial trains K seeds (``--first-seed`` S, S+1, …, S+K-1; 100 by default, so that the seeds a
+recipe is tuned on are not those of eval.study, 0..N-1) of every model with the recipe it draws
+(``SPACE``, ``suggest``), side by side in one Ray actor of one core, for M simulated minutes,
+with a noise-free trial from hanging rest every ``--eval-every`` simulated minutes; after each,
+the trial's score so far goes to Optuna, whose median pruner stops a trial that falls behind the
 others at the same minute. The score (``score``) is the share of the K × models noise-free
-trials that held, less a tie-break of ``TIE_BREAK`` × their mean swing-up time as a share of
-the trial's length (one that did not hold counts the whole length), so that the held share
-decides and the swing-up time orders equal shares (up to 100 runs a trial); the objective is
-the score of the final trials.
+trials that held, less a tie-break of ``TIE_BREAK`` × their mean swing-up time as a share of the
+trial's length (one that did not hold counts the whole length), so that the held share decides
+and the swing-up time orders equal shares (up to 100 runs a trial); the objective is the score
+of the final trials.
 
 Ray (eval.cluster) starts on this machine with one trial per core, or ``--address auto``
 joins a cluster. The study lives in an Optuna RDB storage (``--storage``: a SQLite file by
@@ -55,9 +56,13 @@ TIE_BREAK = 0.01
 PRUNER_STARTUP_TRIALS = 5
 #: What the search draws: (section, field, low, high, log scale) of a number, or (section,
 #: field, choices). The learning rates' final values stay a tenth of the initial, as in the
-#: report's Tab. symbollist.
+#: report's Tab. symbollist. TD3's clipped double-Q (``twin_critics``) is left out: it costs
+#: 0.6 of the update rate, so above 5 updates per step the learner would fall below the
+#: headroom of 1.5 the rig needs, and it slowed learning in 3-minute runs (agents/README.md).
 SPACE = (
     ("agent", "updates_per_step", 1, 8, False),
+    ("agent", "n_step", 1, 5, False),
+    ("agent", "target_noise_sigma", 0.0, 0.3, False),
     ("agent", "actor_lr_init", 3e-4, 1e-2, True),
     ("agent", "critic_lr_init", 1e-4, 3e-3, True),
     ("agent", "ou_sigma_init", 0.05, 0.5, False),
@@ -67,6 +72,8 @@ SPACE = (
     ("train", "bring_down_after_upright_s", 5.0, 30.0, False),
 )
 LR_FINAL_SHARE = 0.1
+#: The first seed of a trial's runs: the study's agents (eval.study, seeds 0..N-1) stay unseen.
+FIRST_SEED = 100
 
 
 def suggest(trial) -> recipes.Recipe:
@@ -101,6 +108,7 @@ class Settings:
 
     models: tuple[str, ...]
     seeds: int
+    first_seed: int
     minutes: float
     eval_every_minutes: float
     eval_seconds: float
@@ -124,7 +132,7 @@ class TrialRuns:
         recipes.write(out_dir / "recipe.json", recipe)
         control, trainers, folders = ControlConfig(), [], []
         for model in settings.models:
-            for seed in range(settings.seeds):
+            for seed in range(settings.first_seed, settings.first_seed + settings.seeds):
                 options = ["--config", str(out_dir / "recipe.json"), "--model", model]
                 options += ["--seed", str(seed), *settings.train_options()]
                 parser = train.build_parser()
@@ -269,7 +277,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--trials", type=positive(int), default=20, help="trials this search runs")
     parser.add_argument(
-        "--seeds", type=positive(int), default=3, help="K: runs per model and trial (seeds 0..K-1)"
+        "--seeds", type=positive(int), default=3, help="K: runs per model and trial"
+    )
+    parser.add_argument(
+        "--first-seed",
+        type=number(int, at_least=0),
+        default=FIRST_SEED,
+        help="S: a trial's runs have seeds S..S+K-1 (not eval.study's 0..N-1)",
     )
     parser.add_argument(
         "--minutes", type=positive(float), default=5.0, help="M: simulated minutes of a run"
@@ -319,6 +333,7 @@ def main(argv: list[str] | None = None):
         settings = Settings(
             models=tuple(args.models),
             seeds=args.seeds,
+            first_seed=args.first_seed,
             minutes=args.minutes,
             eval_every_minutes=args.eval_every,
             eval_seconds=args.eval_seconds,

@@ -27,7 +27,7 @@ def test_two_tiny_trials_then_a_resumed_study_continues_from_its_storage(local_r
     out = tmp_path / "co3620"
     for name in ("best.json", "history.png", "parallel.png", "importances.png"):
         assert (out / name).is_file(), name
-    assert (out / "trial-0001" / "short_rod-seed0" / "agent.safetensors").is_file()
+    assert (out / "trial-0001" / "short_rod-seed100" / "agent.safetensors").is_file()
     best = recipes.read(out / "best.json")
     assert best["train"]["minutes"] == 0.05
     assert best["agent"]["batch_size"] == study.best_params["batch_size"]
@@ -45,11 +45,11 @@ def test_a_trial_the_pruner_stops_ends_at_its_first_noise_free_trial(
     local_ray, tmp_path, monkeypatch
 ):
     monkeypatch.setattr(tune, "pruner", lambda: optuna.pruners.ThresholdPruner(lower=2.0))
-    study = tune.main(tiny(tmp_path, "--trials", "1"))
+    study = tune.main(tiny(tmp_path, "--trials", "1", "--first-seed", "7"))
     (pruned,) = study.trials
     assert pruned.state is optuna.trial.TrialState.PRUNED
     assert sorted(pruned.intermediate_values) == [75]
-    run = tmp_path / "co3620" / "trial-0000" / "short_rod-seed0"
+    run = tmp_path / "co3620" / "trial-0000" / "short_rod-seed7"
     assert (run / "config.json").is_file() and not (run / "agent.safetensors").exists()
     assert not (tmp_path / "co3620" / "best.json").exists()
 
@@ -81,7 +81,7 @@ def test_every_drawn_field_is_a_recipe_field():
 
 def test_a_trial_whose_runs_fail_is_told_failed_and_the_error_raised(local_ray, tmp_path):
     study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}", direction="maximize")
-    broken = tune.Settings(("no_such_model",), 1, 0.05, 0.025, 1.0)  # main would refuse it
+    broken = tune.Settings(("no_such_model",), 1, 100, 0.05, 0.025, 1.0)  # main would refuse it
     with pytest.raises(local_ray.exceptions.RayError):
         tune.search(study, broken, 1, tmp_path, local_ray)
     assert [t.state for t in study.trials] == [optuna.trial.TrialState.FAIL]
