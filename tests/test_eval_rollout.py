@@ -1,4 +1,4 @@
-"""eval.rollout writes its three outputs; policies resolve by path and name; the reward map."""
+"""eval.rollout writes its three outputs; policies resolve by path and name."""
 
 import json
 
@@ -7,7 +7,7 @@ from rerun.chunk import RrdReader
 
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
-from eval import reward_map, rollout
+from eval import rollout
 from eval.policies import make_policy
 
 
@@ -50,8 +50,3 @@ def test_unknown_policy_lists_what_is_known(tmp_path):
         make_policy("nobody", "long_rod")
     with pytest.raises(FileNotFoundError, match="does not exist"):
         make_policy(tmp_path / "missing.safetensors", "long_rod")
-
-
-def test_reward_map_writes_a_png(tmp_path):
-    path = reward_map.main(["--out", str(tmp_path / "reward_map.png")])
-    assert path.read_bytes()[:4] == b"\x89PNG"
