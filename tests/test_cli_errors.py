@@ -301,6 +301,12 @@ EVALUATION_CASES = [
         tune_study,
     ),
     ("eval.reward_map", ["--out", "{tmp}/notes.txt/map.png"], "notes.txt", text_file),
+    (
+        "eval.reward_map",
+        ["--reward", "best", "--out", "{tmp}/map.png"],
+        "argument --reward: invalid choice: 'best'",
+    ),
+    ("eval.reward_map", ["--x-error-m", "nan"], "argument --x-error-m: must be a float"),
     ("eval.bench", ["env", "--steps", "0"], "argument --steps: must be an int > 0"),
     ("eval.bench", ["train", "--model", "middle_rod"], "train: error: unknown model 'middle_rod'"),
     ("eval.bench", ["recording", "--minutes", "0.00001"], "hold no control step"),
