@@ -41,8 +41,17 @@ RUN_FILES = ("config.json", "actor.safetensors")
 
 
 def train_command(config: dict) -> str:
-    """The twin.train command line that reproduces a run's config.json."""
-    words = ["python", "-m", "twin.train", "--model", config["train"]["model"]]
+    """The twin.train command line that reproduces a run's config.json: the fields that
+    differ from the ``report`` recipe's (DDPGConfig's and TrainConfig's defaults)."""
+    words = [
+        "python",
+        "-m",
+        "twin.train",
+        "--config",
+        "report",
+        "--model",
+        config["train"]["model"],
+    ]
     words += ["--seed", str(config["train"]["seed"])]
     defaults = dataclasses.asdict(TrainConfig())
     for field, option in _OPTIONS.items():

@@ -49,13 +49,16 @@ def run_folder(out: Path, model: str, seed: int) -> Path:
     return out / f"{Path(model).stem}-seed{seed}"
 
 
-def new_run_args(out: Path, model: str, seed: int, minutes: float, extra: list[str]) -> list[str]:
-    """The twin.train arguments that start one agent's run."""
-    args = ["--model", model, "--seed", str(seed), "--minutes", str(minutes)]
+def new_run_args(
+    out: Path, model: str, seed: int, minutes: float | None, extra: list[str]
+) -> list[str]:
+    """The twin.train arguments that start one agent's run (``minutes`` None: the recipe's)."""
+    args = ["--model", model, "--seed", str(seed)]
+    args += [] if minutes is None else ["--minutes", str(minutes)]
     return [*args, "--out", str(run_folder(out, model, seed)), "--no-progress", *extra]
 
 
-def run_agent(out: Path, model: str, seed: int, minutes: float, extra: list[str]) -> Path:
+def run_agent(out: Path, model: str, seed: int, minutes: float | None, extra: list[str]) -> Path:
     """Train one agent to completion: skip if done, resume if interrupted, else start."""
     run = run_folder(out, model, seed)
     if (run / "agent.safetensors").is_file():
@@ -67,7 +70,9 @@ def run_agent(out: Path, model: str, seed: int, minutes: float, extra: list[str]
     return run
 
 
-def trained_agent(out: Path, model: str, seed: int, minutes: float, extra: list[str]) -> dict:
+def trained_agent(
+    out: Path, model: str, seed: int, minutes: float | None, extra: list[str]
+) -> dict:
     """One agent trained to completion (``run_agent``), summarised: what a worker returns."""
     return summarise(run_agent(out, model, seed, minutes, extra))
 
@@ -240,7 +245,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument(
         "--seeds", type=positive(int), default=5, help="agents per model (seeds 0..N-1)"
     )
-    parser.add_argument("--minutes", type=positive(float), default=train.TrainConfig.minutes)
+    parser.add_argument(
+        "--minutes",
+        type=positive(float),
+        help="simulated minutes of each run (default: its recipe's, twin.train --config)",
+    )
     parser.add_argument(
         "--workers",
         type=positive(int),

@@ -33,7 +33,49 @@ def test_a_recipe_sets_the_runs_defaults_and_the_options_override_them(tmp_path)
         0.1,
         4,
     )
-    assert configs_of([])[1].updates_per_step == 1  # no file, no defaults carried over
+    assert configs_of([])[1] == configs_of(["--config", recipes.DEFAULT])[1]  # none carried over
+
+
+@pytest.mark.parametrize("name", recipes.NAMED)
+def test_each_named_recipe_is_a_recipe_and_sets_the_runs_defaults(name):
+    recipe = recipes.NAMED[name]
+    assert recipes.checked(recipe, name) == recipe
+    config, agent, _ = configs_of(["--config", name])
+    for field, value in recipe["agent"].items():
+        assert getattr(agent, field) == value
+    for field, value in recipe["train"].items():
+        assert getattr(config, field) == value
+
+
+def test_the_report_recipe_is_the_reports_table_and_30_minutes():
+    config, agent, _ = configs_of(["--config", "report"])
+    assert (config.minutes, agent.updates_per_step, agent.n_step) == (30, 1, 1)
+    assert (agent.critic_lr_init, agent.actor_lr_init, agent.batch_size) == (1e-3, 2.5e-3, 64)
+
+
+def test_a_recipe_that_is_neither_named_nor_a_file_names_both_kinds(tmp_path):
+    with pytest.raises(InputError, match=r"neither a named recipe \(report.*\) nor a recipe file"):
+        recipes.named_or_read(str(tmp_path / "nothing.json"))
+
+
+def test_fine_tuning_scales_the_recipes_learning_rates_and_the_command_line_wins(tmp_path):
+    path = tmp_path / "recipe.json"
+    recipes.write(path, {"agent": {"actor_lr_init": 1e-3, "updates_per_step": 3}})
+    prior = ["--init-from", "long_rod", "--config", str(path)]
+    _, agent, _ = configs_of(prior)
+    assert agent.actor_lr_init == pytest.approx(1e-3 * train.FINE_TUNING_LR_SCALE)
+    assert (agent.updates_per_step, agent.ou_sigma_init) == (3, train.FINE_TUNING_SIGMA_INIT)
+    _, agent, _ = configs_of([*prior, "--agent", "actor_lr_init=5e-4"])
+    assert agent.actor_lr_init == 5e-4
+
+
+def test_a_recipes_gamma_is_the_rewards(tmp_path):
+    path = tmp_path / "recipe.json"
+    recipes.write(path, {"agent": {"gamma": 0.9}})
+    parser = train.build_parser()
+    assert (
+        train.control_config(parser, train.parse_args(parser, ["--config", str(path)])).gamma == 0.9
+    )
 
 
 def test_a_recipe_is_written_whole_with_only_its_sections_that_set_fields(tmp_path):

@@ -29,6 +29,8 @@ def test_shipped_policy_swings_up_and_holds(name):
 @pytest.mark.parametrize("name", sorted(SWING_UP_BOUND_S))
 def test_shipped_policy_card_names_its_command_and_metrics(name):
     card = json.loads((POLICIES_DIR / f"{name}.json").read_text())
-    assert card["command"].startswith(f"python -m twin.train --model {name} --seed ")
+    assert card["command"].startswith(
+        f"python -m twin.train --config report --model {name} --seed "
+    )
     assert card["metrics"]["held"]
     assert (POLICIES_DIR / f"{name}.safetensors").stat().st_size < 100_000

@@ -23,9 +23,10 @@ def config_json(train_config, agent_config):
     }
 
 
-def test_default_run_is_the_plain_command():
+def test_a_report_recipe_run_is_the_plain_command_with_that_recipe():
     config = config_json(train.TrainConfig(seed=4), DDPGConfig(seed=4))
-    assert train_command(config) == "python -m twin.train --model long_rod --seed 4"
+    expected = "python -m twin.train --config report --model long_rod --seed 4"
+    assert train_command(config) == expected
 
 
 def test_command_parses_back_to_the_same_config():
@@ -34,7 +35,9 @@ def test_command_parses_back_to_the_same_config():
     agent_config = DDPGConfig(seed=2, actor_output_bound=None, huber_critic_loss=True)
     words = shlex.split(train_command(config_json(train_config, agent_config)))
     assert words[:3] == ["python", "-m", "twin.train"]
-    args = train.build_parser().parse_args(words[3:])
+    parser = train.build_parser()
+    args = train.parse_args(parser, words[3:])
+    assert args.config == "report" and args.recipe_agent == {}
     assert (args.model, args.seed, args.minutes, args.bring_down_after) == ("short_rod", 2, 12.5, 0)
     assert dict(args.agent) == {"actor_output_bound": None, "huber_critic_loss": True}
 

@@ -172,7 +172,7 @@ def test_a_randomized_run_redraws_the_rig_at_each_restart_and_resumes_bit_identi
 def new_agent(argv):
     """The agent a new run with the options ``argv`` starts with."""
     parser = train.build_parser()
-    config, agent_config, _ = train.configs(parser, parser.parse_args(argv), ControlConfig())
+    config, agent_config, _ = train.configs(parser, train.parse_args(parser, argv), ControlConfig())
     return train.initial_agent(config, agent_config)
 
 
@@ -412,7 +412,7 @@ def test_override_options_refuse_with_a_parser_error(args, message, capsys, tmp_
 def test_the_control_options_reach_the_run_and_its_config(tmp_path):
     parser = train.build_parser()
     options = ["--control", "reward=guarded", "--control", "safeguards=false"]
-    args = parser.parse_args([*options, "--agent", "gamma=0.9"])
+    args = train.parse_args(parser, [*options, "--agent", "gamma=0.9"])
     control = train.control_config(parser, args)
     assert control == ControlConfig(reward="guarded", safeguards=False, gamma=0.9)
     out = tmp_path / "run"

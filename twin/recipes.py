@@ -1,5 +1,6 @@
-"""A training recipe in a file: ``python -m twin.train --config FILE``.
+"""A training recipe, by name or in a file: ``python -m twin.train --config NAME_OR_FILE``.
 
+The named recipes are ``NAMED``; ``DEFAULT`` is the one a run takes when it names none. A
 FILE is a JSON object with up to two sections named as in a run's ``config.json``: ``train``
 (fields of twin.trainer.TrainConfig) and ``agent`` (fields of agents.DDPGConfig), each holding
 only the fields it sets, e.g. ``{"agent": {"updates_per_step": 4}, "train": {"minutes": 5}}``.
@@ -33,6 +34,15 @@ AGENT_SET_BY = {
 SET_BY = {"agent": AGENT_SET_BY}
 Recipe = dict[str, dict[str, object]]
 
+#: Recipes by name. ``report``: the report's Tab. symbollist as DDPGConfig and TrainConfig hold
+#: it (30 simulated minutes, one update per control step), with the twin's two departures that
+#: are their defaults (agents/README.md).
+NAMED: dict[str, Recipe] = {
+    "report": {"train": {}, "agent": {}},
+}
+#: The recipe of a run that names none.
+DEFAULT = "report"
+
 
 def read(path: str | os.PathLike) -> Recipe:
     """The recipe in ``path``, each section's values as its fields' types (every section
@@ -43,6 +53,19 @@ def read(path: str | os.PathLike) -> Recipe:
     except (UnicodeDecodeError, json.JSONDecodeError) as error:
         raise InputError(f"{path} is not a recipe (JSON): {error}") from None
     return checked(found, f"{path}")
+
+
+def named_or_read(name_or_path: str | os.PathLike) -> Recipe:
+    """The named recipe ``name_or_path`` (``NAMED``), else the recipe in that file; InputError
+    naming both kinds if it is neither."""
+    if isinstance(name_or_path, str) and name_or_path in NAMED:
+        return {section: dict(values) for section, values in NAMED[name_or_path].items()}
+    path = Path(name_or_path)
+    if not path.is_file():
+        raise InputError(
+            f"{name_or_path}: neither a named recipe ({', '.join(NAMED)}) nor a recipe file"
+        )
+    return read(path)
 
 
 def checked(found: object, source: str) -> Recipe:

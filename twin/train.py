@@ -108,12 +108,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--config",
-        type=Path,
-        metavar="FILE",
-        help="a recipe file (twin/recipes.py): JSON with sections train (TrainConfig fields) "
-        "and agent (DDPGConfig fields) holding the fields they set, e.g. "
-        '{"agent": {"updates_per_step": 4}}; its values are defaults beneath these options '
-        "(eval.tune writes one)",
+        default=recipes.DEFAULT,
+        metavar="RECIPE",
+        help=f"the recipe (twin/recipes.py): a named one ({', '.join(recipes.NAMED)}; default "
+        f"{recipes.DEFAULT}) or a file: JSON with sections train (TrainConfig fields) and agent "
+        '(DDPGConfig fields) holding the fields they set, e.g. {"agent": {"updates_per_step": '
+        "4}}; its values are defaults beneath these options (eval.tune writes one)",
     )
     parser.add_argument(
         "--resume",
@@ -191,7 +191,7 @@ def control_config(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     """A new run's ControlConfig: the report's, with ``--control`` overrides and the agent's γ;
     a field out of range (an unknown reward) is ``parser``'s error."""
     fields = dict(args.control)
-    agent_fields = dict(args.agent)
+    agent_fields = args.recipe_agent | dict(args.agent)
     if "gamma" in agent_fields:
         fields["gamma"] = agent_fields["gamma"]
     try:
@@ -201,15 +201,18 @@ def control_config(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
 
 
 def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace:
-    """The options of a run, with ``--config FILE``'s values as defaults beneath the command
-    line's (``--agent`` items after the file's); InputError for a bad file."""
+    """The options of a run, with the recipe's (``--config``) values as defaults beneath the
+    command line's; its agent fields in ``recipe_agent``, beneath ``--agent``'s and a prior's
+    (``fine_tuning_defaults``). InputError for a bad file."""
     args = parser.parse_args(argv)
-    if args.config is None or args.resume is not None:
+    if args.resume is not None:
         return args
-    recipe = recipes.read(args.config)
+    recipe = recipes.named_or_read(args.config)
     defaults = {TRAIN_OPTIONS[name]: value for name, value in recipe["train"].items()}
-    parser.set_defaults(**defaults, agent=list(recipe["agent"].items()))
-    return parser.parse_args(argv)
+    parser.set_defaults(**defaults)
+    args = parser.parse_args(argv)
+    args.recipe_agent = recipe["agent"]
+    return args
 
 
 def configs(parser: argparse.ArgumentParser, args: argparse.Namespace, control: ControlConfig):
@@ -239,9 +242,9 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
         config = dataclasses.replace(config, init_from=str(start))
         prior_checkpoint = checkpoint.read(start, START_KINDS)
         check_fits_the_twin(start, prior_checkpoint.config.obs_dim)
-        prior = fine_tuning_defaults(prior_checkpoint)
+        prior = fine_tuning_defaults(prior_checkpoint, args.recipe_agent)
     agent = DDPGConfig(
-        **prior | dict(args.agent),
+        **args.recipe_agent | prior | dict(args.agent),
         total_steps=config.steps(control.dt_s),
         seed=config.seed,
         dt_s=control.dt_s,
@@ -256,10 +259,11 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
     return config, agent, link
 
 
-def fine_tuning_defaults(prior: checkpoint.Checkpoint) -> dict:
+def fine_tuning_defaults(prior: checkpoint.Checkpoint, recipe_agent: dict) -> dict:
     """The agent's fields a run that starts from ``prior`` takes by default: its networks'
-    shape, and the exploration and learning rates of a short run (``FINE_TUNING_*``)."""
-    defaults, scale = DDPGConfig(), FINE_TUNING_LR_SCALE
+    shape, and the exploration and learning rates of a short run (``FINE_TUNING_*``: the
+    recipe's learning rates scaled)."""
+    defaults, scale = DDPGConfig(**recipe_agent), FINE_TUNING_LR_SCALE
     fields = {name: getattr(prior.config, name) for name in ARCHITECTURE}
     fields |= {"ou_sigma_init": FINE_TUNING_SIGMA_INIT}
     networks = ("actor", "critic") if prior.kind != checkpoint.ACTOR else ("actor",)

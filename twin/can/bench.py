@@ -1,6 +1,6 @@
 """The learner's headroom, bus load, actor-transfer time and the DSP's step time.
 
-    python -m twin.can.bench [--seconds 60] [--model long_rod] [--config FILE] [--agent F=V]
+    python -m twin.can.bench [--seconds 60] [--model long_rod] [--config RECIPE] [--agent F=V]
 
 First the learner's headroom on one core: the DDPG updates per second it makes (the best of
 a few timings of the run's agent configuration, from a filled memory) over those the recipe
@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -130,16 +129,19 @@ def main(argv: list[str] | None = None) -> None:
         "--seconds", type=positive(float), default=60.0, help="simulated time per format"
     )
     parser.add_argument(
-        "--config", type=Path, metavar="FILE", help="the run's recipe file (twin.train --config)"
+        "--config",
+        default=recipes.DEFAULT,
+        metavar="RECIPE",
+        help=f"the run's recipe, named or a file (twin.train --config; default {recipes.DEFAULT})",
     )
     overrides.add_option(parser, "--agent", DDPGConfig, AGENT_SET_BY, "updates_per_step=4")
     args = parser.parse_args(argv)
     with user_errors_reported(parser):
         twin.models.load(args.model)  # its error before the timings
         control = ControlConfig()
-        recipe = {} if args.config is None else recipes.read(args.config)
+        recipe = recipes.named_or_read(args.config)
         try:
-            agent_config = DDPGConfig(**recipe.get("agent", {}) | dict(args.agent), seed=0)
+            agent_config = DDPGConfig(**recipe["agent"] | dict(args.agent), seed=0)
         except ValueError as error:
             parser.error(str(error))
         print(headroom_line(headroom(agent_config, control), agent_config, control))
