@@ -60,8 +60,9 @@ PRUNER_STARTUP_TRIALS = 5
 #: 0.6 of the update rate, so above 5 updates per step the learner would fall below the
 #: headroom of 1.5 the rig needs, and it slowed learning in 3-minute runs (agents/README.md).
 SPACE = (
-    ("agent", "updates_per_step", 1, 8, False),
+    ("agent", "updates_per_step", 2, 8, False),
     ("agent", "n_step", 1, 5, False),
+    ("agent", "gamma", 0.95, 0.99, False),
     ("agent", "target_noise_sigma", 0.0, 0.3, False),
     ("agent", "actor_lr_init", 3e-4, 1e-2, True),
     ("agent", "critic_lr_init", 1e-4, 3e-3, True),
@@ -130,13 +131,15 @@ class TrialRuns:
         out_dir = Path(out)
         out_dir.mkdir(parents=True, exist_ok=True)
         recipes.write(out_dir / "recipe.json", recipe)
-        control, trainers, folders = ControlConfig(), [], []
+        trainers, folders = [], []
         for model in settings.models:
             for seed in range(settings.first_seed, settings.first_seed + settings.seeds):
                 options = ["--config", str(out_dir / "recipe.json"), "--model", model]
                 options += ["--seed", str(seed), *settings.train_options()]
                 parser = train.build_parser()
-                config, agent, _ = train.configs(parser, train.parse_args(parser, options), control)
+                args = train.parse_args(parser, options)
+                control = train.control_config(parser, args)  # the reward's γ is the agent's
+                config, agent, _ = train.configs(parser, args, control)
                 source = DirectSource(config, train.initial_agent(config, agent), control)
                 trainers.append(Trainer(source))
                 folders.append(out_dir / f"{Path(model).stem}-seed{seed}")

@@ -1,5 +1,7 @@
 """eval.tune: tiny searches on local Ray, a resumed study, pruning, the best recipe's file."""
 
+import json
+
 import optuna
 import pytest
 
@@ -27,7 +29,10 @@ def test_two_tiny_trials_then_a_resumed_study_continues_from_its_storage(local_r
     out = tmp_path / "co3620"
     for name in ("best.json", "history.png", "parallel.png", "importances.png"):
         assert (out / name).is_file(), name
-    assert (out / "trial-0001" / "short_rod-seed100" / "agent.safetensors").is_file()
+    run = out / "trial-0001" / "short_rod-seed100"
+    assert (run / "agent.safetensors").is_file()
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["control"]["gamma"] == saved["agent"]["gamma"] == drawn[1]["gamma"]
     best = recipes.read(out / "best.json")
     assert best["train"]["minutes"] == 0.05
     assert best["agent"]["batch_size"] == study.best_params["batch_size"]
