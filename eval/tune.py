@@ -236,7 +236,8 @@ def search(study, settings: Settings, trials: int, out: Path, ray) -> None:
                 continue
             step = steps_in(found[0]["minute"], ControlConfig().dt_s)
             trial.report(score(found, settings.eval_seconds), step)
-            if trial.should_prune():
+            final = step >= steps_in(settings.minutes, ControlConfig().dt_s)
+            if not final and trial.should_prune():  # a finished trial's value is kept
                 end(trial, actor, state=optuna.trial.TrialState.PRUNED)
             else:
                 running[actor.next_trials.remote()] = (trial, actor, found)
@@ -268,7 +269,10 @@ def write_outputs(study, settings: Settings, out: Path) -> Path | None:
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         warnings.simplefilter("ignore", UserWarning)  # of few trials: flat axes, equal shares
         for name, plot in figures.items():
-            save_figure(plot(study).figure, out / name)
+            figure = plot(study).figure
+            figure.set_size_inches(10, 6)
+            figure.tight_layout()  # the parameters' names in full
+            save_figure(figure, out / name)
     return out / "best.json"
 
 

@@ -59,6 +59,18 @@ def test_a_trial_the_pruner_stops_ends_at_its_first_noise_free_trial(
     assert not (tmp_path / "co3620" / "best.json").exists()
 
 
+def test_the_pruner_does_not_stop_a_trial_at_its_final_noise_free_trial(
+    local_ray, tmp_path, monkeypatch
+):
+    monkeypatch.setattr(tune, "pruner", lambda: optuna.pruners.ThresholdPruner(lower=2.0))
+    options = tiny(tmp_path, "--trials", "1")
+    options[options.index("--eval-every") + 1] = "0.05"  # the only trial is the final one
+    (trial,) = tune.main(options).trials
+    assert trial.state is optuna.trial.TrialState.COMPLETE and sorted(
+        trial.intermediate_values
+    ) == [150]
+
+
 def test_the_score_is_the_held_share_with_the_swing_up_time_as_tie_break():
     held = {"held": True, "swing_up_time_s": 2.0}
     lost = {"held": False, "swing_up_time_s": None}
