@@ -42,6 +42,8 @@ class DDPGConfig:
     total_steps: int = 90_000  # T_t / T_s: 30 min at 50 Hz
     dt_s: float = 0.02  # T_s = 1 / f_s
     actor_output_bound: float | None = 1.5  # a = bound·tanh(P y + b); None: linear (report)
+    # λ of J_p + λ·mean(u²), u the actor's pre-tanh output; 0: none (report)
+    actor_preactivation_penalty: float = 0.0
     critic_grad_clip_norm: float | None = None  # max ‖∇_{w_q} J_q‖₂; None: no clipping (report)
     huber_critic_loss: bool = False  # J_q with Huber (δ = 1); False: squared errors (report)
     updates_per_step: int = 1  # passes of the Alg.'s training part per control step (report: 1)
@@ -117,6 +119,18 @@ class DDPGConfig:
         for name in ("actor_output_bound", "critic_grad_clip_norm"):
             value = getattr(self, name)
             _require(self, value is None or (_is_real(value) and value > 0), name, "None or > 0")
+        _require(
+            self,
+            _is_real(self.actor_preactivation_penalty) and self.actor_preactivation_penalty >= 0,
+            "actor_preactivation_penalty",
+            ">= 0",
+        )
+        _require(
+            self,
+            self.actor_preactivation_penalty == 0 or self.actor_output_bound is not None,
+            "actor_preactivation_penalty",
+            "0 with actor_output_bound=None (a linear output has no tanh to keep off its bound)",
+        )
         for name in ("huber_critic_loss", "twin_critics"):
             _require(self, isinstance(getattr(self, name), bool), name, "a bool")
         _require(

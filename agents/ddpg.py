@@ -13,6 +13,10 @@ pass over the 2|B| rows [(o, a); (o, p̂(o))] (see agents/mlp.py); the J_p rows 
 ∂J_p/∂a to the actor and add nothing to ∇_{w_q}. d is the transition's
 discount (1, or 0 across a reset); the report's continuing task has d = 1 throughout.
 
+`actor_preactivation_penalty` λ > 0 (off by default) adds λ·mean_B(u²) to J_p, u = P y + b the
+bounded actor's pre-tanh output, so that the actor's gradient keeps u off tanh's flat tails
+(a saturated actor does not come back: agents/README.md, "Short runs").
+
 TD3's three parts (Fujimoto et al. 2018) are options of DDPGConfig, all off by default:
 
 - `twin_critics`: critics q̂_1, q̂_2 with their own targets and Adam; the target is
@@ -131,7 +135,8 @@ class DDPG:
         """One training pass of the Alg. on a batch from `memory`, learning rates at `step`.
 
         Returns J_q (with twin critics the mean of J_q1 and J_q2), J_p (= -mean q̂_1 of the
-        policy, also on updates where the actor does not step) and both learning rates as
+        policy, also on updates where the actor does not step; without the pre-activation
+        penalty, which the actor's gradient includes) and both learning rates as
         floats. On the CPU a float costs no device sync; the two extra reductions are about
         1 % of an update.
         """
@@ -334,7 +339,8 @@ class _Workspace:
         others = [net.batch_pass(sampled_input, batch_size) for net in agent.critics[1:]]
         self.critics = [critic, *others]
         grad_policy_action = critic.grad_input[:, obs_dim:]  # ∂J_p/∂p̂(o)
-        self.actor = agent.actor.batch_pass(obs, batch_size, grad_policy_action)
+        penalty = agent.config.actor_preactivation_penalty
+        self.actor = agent.actor.batch_pass(obs, batch_size, grad_policy_action, penalty)
         self.q_sampled = [critic_pass.y[:batch_size, 0] for critic_pass in self.critics]
         self.grad_q_sampled = [grad_q[:batch_size, 0]] + [p.grad_output[:, 0] for p in others]
         self.td_errors = [torch.zeros(batch_size, dtype=dtype) for _ in self.critics]

@@ -54,9 +54,10 @@ class MLP:
         x: torch.Tensor,
         n_weight_rows: int | None = None,
         grad_output: torch.Tensor | None = None,
+        preactivation_penalty: float = 0.0,
     ) -> BatchPass:
         """Forward (and, given n_weight_rows, backward) pass on the rows of the tensor x."""
-        return BatchPass(self, x, n_weight_rows, grad_output)
+        return BatchPass(self, x, n_weight_rows, grad_output, preactivation_penalty)
 
 
 class BatchPass:
@@ -66,6 +67,10 @@ class BatchPass:
     `grad_output` (per row, already scaled by 1/|B|): rows [:n_weight_rows] give ∂J/∂w,
     written into the network's `grad`; the other rows add nothing to `grad` and only pass on
     their ∂J/∂x, written into `grad_input`.
+
+    With `preactivation_penalty` λ > 0 (a bounded output only) the cost is J + λ·mean(‖u‖²)
+    over the weight rows, u = P y + b the output layer's pre-tanh value, kept in `u`: its
+    gradient 2λu/n_weight_rows keeps u off tanh's flat tails. With λ = 0 u is not kept.
     """
 
     def __init__(
@@ -74,7 +79,10 @@ class BatchPass:
         x: torch.Tensor,
         n_weight_rows: int | None,
         grad_output: torch.Tensor | None,
+        preactivation_penalty: float = 0.0,
     ) -> None:
+        if preactivation_penalty > 0 and net.output_bound is None:
+            raise ValueError("BatchPass: a pre-activation penalty needs a bounded output")
         self.net = net
         rows, n_out = len(x), net.sizes[-1]
         new = x.new_empty
@@ -83,6 +91,9 @@ class BatchPass:
         self._weights_t = [weight.t() for weight in net.weights]
         bounded = net.output_bound is not None
         self.y = new((rows, n_out)) if bounded else self.outputs[-1]
+        # Where each layer's P y + b goes: in place of its output, but u of its own if penalised.
+        self.u = new((rows, n_out)) if preactivation_penalty > 0 else None
+        self._linear_outputs = self.outputs[1:-1] + [self.outputs[-1] if self.u is None else self.u]
         if n_weight_rows is None:
             return
         n = n_weight_rows
@@ -99,17 +110,23 @@ class BatchPass:
         self._grad_in = [None] + [new((rows, width)) for width in net.sizes[1:-1]]
         self.grad_input = new((rows - n, net.sizes[0])) if rows > n else None
         self._grad_pre0_pass_on = self._grad_pre[0][n:]
+        self._penalty_scale = 2.0 * preactivation_penalty / n  # ∂(λ·mean ‖u‖²)/∂u = 2λu/n
+        self._u_n = self.u[:n] if self.u is not None else None
 
     def forward(self) -> torch.Tensor:
         """The output rows p̂(x) (a buffer, overwritten by the next call)."""
         net, outputs = self.net, self.outputs
         last = len(net.weights) - 1
-        for i, (weight_t, bias) in enumerate(zip(self._weights_t, net.biases, strict=True)):
-            torch.addmm(bias, outputs[i], weight_t, out=outputs[i + 1])
+        linear = zip(self._weights_t, net.biases, self._linear_outputs, strict=True)
+        for i, (weight_t, bias, linear_output) in enumerate(linear):
+            torch.addmm(bias, outputs[i], weight_t, out=linear_output)
             if i < last:
                 functional.leaky_relu_(outputs[i + 1], net.leaky_alpha)
         if net.output_bound is not None:
-            outputs[-1].tanh_()
+            if self.u is None:
+                outputs[-1].tanh_()
+            else:
+                torch.tanh(self.u, out=outputs[-1])
             torch.mul(outputs[-1], net.output_bound, out=self.y)
         return self.y
 
@@ -126,6 +143,8 @@ class BatchPass:
             elif net.output_bound is not None:
                 torch.mul(self.grad_output, net.output_bound, out=grad_pre)
                 _tanh_backward(grad_pre, outputs[i + 1], grad_input=grad_pre)
+                if self._u_n is not None:
+                    self._grad_pre_n[i].add_(self._u_n, alpha=self._penalty_scale)
             torch.mm(self._grad_pre_n_t[i], self._outputs_n[i], out=net.grad_weights[i])
             torch.sum(self._grad_pre_n[i], 0, out=net.grad_biases[i])
             if i > 0:

@@ -90,6 +90,10 @@ class AutogradDDPG:
             else:
                 critic_losses.append(functional.mse_loss(q, target))
         actor_loss = -self.critics[0](torch.cat([obs, self.actor(obs)], 1)).mean()
+        actor_cost = actor_loss
+        if config.actor_preactivation_penalty > 0:
+            u = self.actor[:-1](obs)  # the layers before the bound: the pre-tanh output
+            actor_cost = actor_loss + config.actor_preactivation_penalty * u.square().mean()
         self.update_count += 1
         actor_steps = self.update_count % config.actor_delay == 0
 
@@ -98,7 +102,7 @@ class AutogradDDPG:
         sum(critic_losses).backward()
         self.actor_optimizer.zero_grad()
         if actor_steps:
-            actor_loss.backward(inputs=list(self.actor.parameters()))
+            actor_cost.backward(inputs=list(self.actor.parameters()))
         critic_lr, actor_lr = self.critic_lr(step), self.actor_lr(step)
         for critic, optimizer in zip(self.critics, self.critic_optimizers, strict=True):
             if config.critic_grad_clip_norm is not None:
