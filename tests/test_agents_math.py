@@ -55,6 +55,34 @@ def test_hand_gradients_equal_autograd(bound, n_weight_rows):
         assert batch_pass.grad_input is None
 
 
+@pytest.mark.parametrize("n_weight_rows", [10, 6])
+def test_the_pre_activation_penalty_adds_its_gradient_on_the_weight_rows(n_weight_rows):
+    """J + λ·mean(‖u‖²) over the weight rows, u = P y + b of the bounded output layer; the
+    rows that pass ∂J/∂x on carry no penalty."""
+    sizes, alpha, bound, penalty, rows = (5, 7, 6, 2), 0.3, 1.5, 0.7, 10
+    rng = np.random.default_rng(8)
+    params = torch.from_numpy(glorot_uniform(sizes, rng) + rng.normal(0, 0.1, param_count(sizes)))
+    net = MLP(sizes, alpha, bound, params)
+    x = torch.from_numpy(rng.normal(size=(rows, sizes[0])))
+    batch_pass = net.batch_pass(x, n_weight_rows, preactivation_penalty=penalty)
+    batch_pass.grad_output.copy_(torch.from_numpy(rng.normal(size=(rows, sizes[-1]))))
+    y = batch_pass.forward().clone()
+    batch_pass.backward()
+
+    w = params.clone().requires_grad_()
+    x_grad = x.clone().requires_grad_()
+    u = autograd_forward(w, sizes, alpha, None, x_grad)
+    torch.testing.assert_close(batch_pass.u, u.detach(), rtol=0, atol=1e-14)
+    torch.testing.assert_close(y, bound * torch.tanh(u.detach()), rtol=0, atol=1e-14)
+    n, g = n_weight_rows, batch_pass.grad_output
+    cost = (g[:n] * bound * torch.tanh(u[:n])).sum() + penalty * u[:n].square().sum(1).mean()
+    (grad_w,) = torch.autograd.grad(cost, w, retain_graph=True)
+    torch.testing.assert_close(net.grad, grad_w, rtol=0, atol=1e-13)
+    if n < rows:
+        (grad_x,) = torch.autograd.grad((g[n:] * bound * torch.tanh(u[n:])).sum(), x_grad)
+        torch.testing.assert_close(batch_pass.grad_input, grad_x[n:], rtol=0, atol=1e-13)
+
+
 FUSED_IS_TESTED = adam._torch_release() in adam.TESTED_TORCH
 
 
@@ -167,11 +195,19 @@ def filled_agent(config: DDPGConfig, dtype=torch.float32, transitions=300) -> DD
             "huber_critic_loss": True,
             "critic_grad_clip_norm": 0.05,
         },
+        {"actor_preactivation_penalty": 0.1},
+        {
+            "actor_preactivation_penalty": 0.1,
+            "twin_critics": True,
+            "target_noise_sigma": 0.2,
+            "actor_delay": 2,
+        },
     ],
 )
 def test_updates_equal_the_autograd_reference(options, adam_path):
     """Ten whole updates (both costs, Adam, targets) in float64, from the same batches; with
-    TD3's options alone and together (all networks, targets and critic 2 included)."""
+    TD3's options and the actor's pre-activation penalty alone and together (all networks,
+    targets and critic 2 included)."""
     agent = filled_agent(DDPGConfig(seed=4, **options), torch.float64)
     reference = AutogradDDPG(agent)
     for step in range(10):
