@@ -125,27 +125,35 @@ def plot_reward_map(path: Path, config: ControlConfig, x_error_m: float = 0.0) -
     save_figure(fig, path)
 
 
+def draw_lines(ax, xs: np.ndarray, curves, **labels: str) -> None:
+    """One line per group of options with equal curves over ``xs`` (``shared_lines``)."""
+    for label, values in shared_lines(curves):
+        ax.plot(xs, values, label=label)
+    ax.set(**labels)
+    ax.grid(alpha=0.3)
+    ax.legend(title="--reward")
+
+
 def plot_options(path: Path, config: ControlConfig) -> None:
     errors_m = np.linspace(-0.2, 0.2, 801)
     gaps_m_s = np.linspace(0.0, 2 * config.v_max_m_s, 101)
     fig, (position, penalty) = plt.subplots(1, 2, figsize=(12, 4.5))
-    for label, values in shared_lines(position_curves(config, errors_m)):
-        position.plot(errors_m, values, label=label)
-    position.set(
+    draw_lines(
+        position,
+        errors_m,
+        position_curves(config, errors_m),
         xlabel="x_ref − x [m]",
         ylabel="reward r",
         title="(a) region A's position term (θ = 0, ω̂ = 0, v* = 0)",
     )
-    for label, values in shared_lines(penalty_curves(config, gaps_m_s)):
-        penalty.plot(gaps_m_s, values, label=label)
-    penalty.set(
+    draw_lines(
+        penalty,
+        gaps_m_s,
+        penalty_curves(config, gaps_m_s),
         xlabel="gap |clip(v*) − v*_S| [m/s]",
         ylabel="taken off r",
         title="(b) penalty in a step a safeguard set the command",
     )
-    for ax in (position, penalty):
-        ax.grid(alpha=0.3)
-        ax.legend(title="--reward")
     fig.tight_layout()
     save_figure(fig, path)
 

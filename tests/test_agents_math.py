@@ -27,18 +27,25 @@ def autograd_forward(params, sizes, alpha, bound, x):
     return y if bound is None else bound * torch.tanh(y)
 
 
+def passed(sizes, alpha, bound, rows, n_weight_rows, seed, **options):
+    """A random network's batch pass (forward, then backward of a random ∂J/∂y) on random rows:
+    (net, its params, x, the pass, its output)."""
+    rng = np.random.default_rng(seed)
+    params = torch.from_numpy(glorot_uniform(sizes, rng) + rng.normal(0, 0.1, param_count(sizes)))
+    net = MLP(sizes, alpha, bound, params)
+    x = torch.from_numpy(rng.normal(size=(rows, sizes[0])))
+    batch_pass = net.batch_pass(x, n_weight_rows, **options)
+    batch_pass.grad_output.copy_(torch.from_numpy(rng.normal(size=(rows, sizes[-1]))))
+    y = batch_pass.forward().clone()
+    batch_pass.backward()
+    return net, params, x, batch_pass, y
+
+
 @pytest.mark.parametrize("bound", [None, 1.5])
 @pytest.mark.parametrize("n_weight_rows", [10, 6])
 def test_hand_gradients_equal_autograd(bound, n_weight_rows):
     sizes, alpha, rows = (5, 7, 6, 2), 0.3, 10
-    rng = np.random.default_rng(1)
-    params = torch.from_numpy(glorot_uniform(sizes, rng) + rng.normal(0, 0.1, param_count(sizes)))
-    net = MLP(sizes, alpha, bound, params)
-    x = torch.from_numpy(rng.normal(size=(rows, sizes[0])))
-    batch_pass = net.batch_pass(x, n_weight_rows)
-    batch_pass.grad_output.copy_(torch.from_numpy(rng.normal(size=(rows, sizes[-1]))))
-    y = batch_pass.forward().clone()
-    batch_pass.backward()
+    net, params, x, batch_pass, y = passed(sizes, alpha, bound, rows, n_weight_rows, seed=1)
 
     w = params.clone().requires_grad_()
     x_grad = x.clone().requires_grad_()
@@ -60,14 +67,9 @@ def test_the_pre_activation_penalty_adds_its_gradient_on_the_weight_rows(n_weigh
     """J + λ·mean(‖u‖²) over the weight rows, u = P y + b of the bounded output layer; the
     rows that pass ∂J/∂x on carry no penalty."""
     sizes, alpha, bound, penalty, rows = (5, 7, 6, 2), 0.3, 1.5, 0.7, 10
-    rng = np.random.default_rng(8)
-    params = torch.from_numpy(glorot_uniform(sizes, rng) + rng.normal(0, 0.1, param_count(sizes)))
-    net = MLP(sizes, alpha, bound, params)
-    x = torch.from_numpy(rng.normal(size=(rows, sizes[0])))
-    batch_pass = net.batch_pass(x, n_weight_rows, preactivation_penalty=penalty)
-    batch_pass.grad_output.copy_(torch.from_numpy(rng.normal(size=(rows, sizes[-1]))))
-    y = batch_pass.forward().clone()
-    batch_pass.backward()
+    net, params, x, batch_pass, y = passed(
+        sizes, alpha, bound, rows, n_weight_rows, seed=8, preactivation_penalty=penalty
+    )
 
     w = params.clone().requires_grad_()
     x_grad = x.clone().requires_grad_()
