@@ -53,6 +53,15 @@ def critic_names(config: DDPGConfig) -> tuple[str, ...]:
     return ("critic", "critic2") if config.twin_critics else ("critic",)
 
 
+def networks_by_name(config: DDPGConfig, actor, target_actor, critics, target_critics) -> dict:
+    """The networks of an agent of `config` by their checkpoint names: actor, target_actor, and
+    each of `critic_names` with its target_*."""
+    networks = {"actor": actor, "target_actor": target_actor}
+    for name, critic, target in zip(critic_names(config), critics, target_critics, strict=True):
+        networks |= {name: critic, f"target_{name}": target}
+    return networks
+
+
 def expected_shapes(config: DDPGConfig, kind: str) -> dict[str, tuple[int, ...]]:
     """Every tensor name a checkpoint of `kind` holds, with its shape under `config`."""
     if kind not in (ACTOR, AGENT, TRAINING_STATE):

@@ -280,11 +280,9 @@ class DDPG:
 
     def _networks(self) -> dict[str, MLP]:
         """Every network by its checkpoint name: actor, critic(s) and their targets."""
-        networks = {"actor": self.actor, "target_actor": self.target_actor}
-        names = checkpoint.critic_names(self.config)
-        for name, critic, target in zip(names, self.critics, self.target_critics, strict=True):
-            networks |= {name: critic, f"target_{name}": target}
-        return networks
+        return checkpoint.networks_by_name(
+            self.config, self.actor, self.target_actor, self.critics, self.target_critics
+        )
 
     def _adams(self) -> dict[str, FlatAdam]:
         """Each trained network's Adam by the network's checkpoint name."""

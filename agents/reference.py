@@ -13,7 +13,7 @@ import torch
 from torch import nn
 from torch.nn import functional
 
-from agents.checkpoint import critic_names
+from agents.checkpoint import networks_by_name
 from agents.ddpg import DDPG, HUBER_DELTA
 from agents.dense import split_flat
 from agents.mlp import MLP
@@ -132,10 +132,9 @@ class AutogradDDPG:
     def flat_params(self) -> dict[str, torch.Tensor]:
         """Each network's parameters as one vector in the layout of agents.dense, by the
         network's checkpoint name."""
-        networks = {"actor": self.actor, "target_actor": self.target_actor}
-        names = critic_names(self.config)
-        for name, critic, target in zip(names, self.critics, self.target_critics, strict=True):
-            networks |= {name: critic, f"target_{name}": target}
+        networks = networks_by_name(
+            self.config, self.actor, self.target_actor, self.critics, self.target_critics
+        )
         return {
             name: torch.cat([p.detach().reshape(-1) for p in net.parameters()])
             for name, net in networks.items()
