@@ -100,7 +100,7 @@ def check_new_runs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
         options = train.parse_args(
             train_parser, new_run_args(args.out, model, 0, args.minutes, args.train_arg)
         )
-        train.configs(train_parser, options, train.control_config(train_parser, options))
+        train.new_run(train_parser, options)
 
 
 def final_trials(run: Path) -> dict:

@@ -137,9 +137,7 @@ class TrialRuns:
                 options = ["--config", str(out_dir / "recipe.json"), "--model", model]
                 options += ["--seed", str(seed), *settings.train_options()]
                 parser = train.build_parser()
-                args = train.parse_args(parser, options)
-                control = train.control_config(parser, args)  # the reward's γ is the agent's
-                config, agent, _ = train.configs(parser, args, control)
+                control, config, agent, _ = train.new_run(parser, train.parse_args(parser, options))
                 source = DirectSource(config, train.initial_agent(config, agent), control)
                 trainers.append(Trainer(source))
                 folders.append(out_dir / f"{Path(model).stem}-seed{seed}")
@@ -205,6 +203,8 @@ def search(study, settings: Settings, trials: int, out: Path, ray) -> None:
 
     runs_actor = ray.remote(num_cpus=1)(cluster.importable(TrialRuns))
     running = {}  # the pending next_trials -> (trial, actor, its last trials)
+    dt_s = ControlConfig().dt_s
+    final_step = steps_in(settings.minutes, dt_s)  # of a run's last noise-free trial
     started = 0
 
     def start() -> None:
@@ -234,10 +234,9 @@ def search(study, settings: Settings, trials: int, out: Path, ray) -> None:
                 trial.set_user_attr("held", int(sum(t["held"] for t in last)))
                 end(trial, actor, values=score(last, settings.eval_seconds))
                 continue
-            step = steps_in(found[0]["minute"], ControlConfig().dt_s)
+            step = steps_in(found[0]["minute"], dt_s)
             trial.report(score(found, settings.eval_seconds), step)
-            final = step >= steps_in(settings.minutes, ControlConfig().dt_s)
-            if not final and trial.should_prune():  # a finished trial's value is kept
+            if step < final_step and trial.should_prune():  # a finished trial keeps its value
                 end(trial, actor, state=optuna.trial.TrialState.PRUNED)
             else:
                 running[actor.next_trials.remote()] = (trial, actor, found)

@@ -14,7 +14,8 @@ redraws the rig from an uncertainty box (``twin.boxes``) at every restart (domai
 randomisation); ``--init-from ACTOR_OR_RUN`` fine-tunes from a prior (``initial_agent``);
 ``--control FIELD=VALUE`` changes the control framework (``twin.ControlConfig``: a reward
 option of ``twin.reward.REWARDS``, ``safeguards=false``, a threshold).
-``--config FILE`` takes the run's defaults from a recipe file (twin.recipes).
+``--config RECIPE`` takes the run's defaults from a named recipe or a recipe file
+(twin.recipes).
 
 Departure from the rig, on by default (``--bring-down-after 0`` turns it off): once the pole
 has been upright for 20 s, the twin is reset to hanging rest, as a teacher would bring the
@@ -230,6 +231,13 @@ def configs(parser: argparse.ArgumentParser, args: argparse.Namespace, control: 
         parser.error(str(error))
 
 
+def new_run(parser: argparse.ArgumentParser, args: argparse.Namespace):
+    """A new run's (ControlConfig, TrainConfig, DDPGConfig, LinkConfig or None): the control
+    framework of ``control_config`` (the reward's γ the agent's), then ``configs`` under it."""
+    control = control_config(parser, args)
+    return control, *configs(parser, args, control)
+
+
 def _configs(args: argparse.Namespace, control: ControlConfig):
     options = {name: getattr(args, dest) for name, dest in TRAIN_OPTIONS.items()}
     config = TrainConfig(**options | {"model": str(args.model), "init_from": None})
@@ -330,8 +338,7 @@ def main(argv: list[str] | None = None) -> Path:
             out = args.resume
             trainer = _resumed(out, realtime=args.realtime, made_by=made_by)
         else:
-            control = control_config(parser, args)
-            config, agent_config, link = configs(parser, args, control)
+            control, config, agent_config, link = new_run(parser, args)
             out = args.out or timestamped_output(Path(config.model).stem, f"seed{config.seed}")
             source = _source(
                 config,
