@@ -3,7 +3,7 @@
     python -m eval.robustness --policy long_rod --model long_rod [--box default] [--rigs 40]
 
 Each rig is a variant of ``--model`` drawn from ``--box`` (``twin.boxes``: ``default``,
-``wide``, or ``fitted:REPORT`` around a model fitted by ``twin.identify``), seeded by
+``wide``, ``any_rod``, or ``fitted:REPORT`` around a model fitted by ``twin.identify``), seeded by
 ``--seed``: the same seed gives the same rigs and the same table. On each, one noise-free trial
 from hanging rest (``twin.trial``, in parallel worker processes), judged by ``eval.metrics``.
 The policy is resolved as ``eval.rollout`` does; a reference controller (``energy_lqr``) is
@@ -164,7 +164,7 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--policy", required=True, help="actor path, shipped actor or reference")
     parser.add_argument("--model", default="long_rod", help="nominal model name or MJCF path")
-    parser.add_argument("--box", default="default", help="default, wide or fitted:REPORT")
+    parser.add_argument("--box", default="default", help="default, wide, any_rod or fitted:REPORT")
     parser.add_argument("--rigs", type=positive(int), default=40, help="rigs to draw")
     parser.add_argument("--seed", type=int, default=0, help="seed of the draws")
     parser.add_argument("--seconds", type=positive(float), default=20.0, help="trial length")

@@ -18,7 +18,7 @@ def test_the_same_seed_draws_the_same_rigs_and_another_seed_others():
     assert rigs(4) != rigs(5)
 
 
-@pytest.mark.parametrize("name", ["default", "wide"])
+@pytest.mark.parametrize("name", ["default", "wide", "any_rod"])
 def test_draws_lie_in_the_box_around_the_models_values(name):
     box = boxes.box(name)
     nominal = boxes.model_values("short_rod")
@@ -37,6 +37,15 @@ def test_draws_lie_in_the_box_around_the_models_values(name):
         assert np.all((u >= r.low - 1e-12) & (u <= r.high + 1e-12)), r.parameter
         assert u.max() - u.min() > 0.8 * (r.high - r.low), r.parameter  # spread over it
         assert r.why, r.parameter
+
+
+def test_the_any_rod_box_spans_both_rods_default_boxes_and_is_the_default_otherwise():
+    lengths = {r.parameter: r for r in boxes.ANY_ROD.ranges}["rod_length_m"]
+    for model in ("long_rod", "short_rod"):
+        nominal = boxes.model_values(model)["rod_length_m"]
+        assert lengths.low <= 0.95 * nominal and 1.05 * nominal <= lengths.high
+    assert boxes.ANY_ROD.ranges[1:] == boxes.DEFAULT.ranges[1:]
+    assert boxes.ANY_ROD.parameters == boxes.DEFAULT.parameters
 
 
 def test_a_drawn_time_constant_sets_kv_at_the_models_kp():
@@ -64,7 +73,7 @@ def test_the_fitted_box_ranges_over_three_sigma_of_identifys_fit(tmp_path):
 
 
 def test_an_unknown_box_or_a_foreign_report_is_a_clear_error(tmp_path):
-    with pytest.raises(InputError, match="unknown box 'narrow'; known: default, wide"):
+    with pytest.raises(InputError, match="unknown box 'narrow'; known: default, wide, any_rod"):
         boxes.box("narrow")
     (tmp_path / "identify.json").write_text('{"model": "long_rod"}')
     with pytest.raises(InputError, match="is not a twin.identify report"):

@@ -6,9 +6,10 @@ and force limit differ from unit to unit, the bus adds latency, the θ encoder's
 as ``twin.models.variant`` parameters (seeded: the same generator state, the same rig).
 
 Named boxes (``box(name)``): ``default`` (an unidentified CO3620), ``wide`` (a stress test),
-and ``fitted:PATH`` around a model fitted by ``twin.identify``: PATH is that tool's report,
-``identify.json`` or the report folder holding it; each fitted parameter then ranges over its
-value ±3σ (the fit's standard errors, clipped to identify's bounds), the rest as in
+``any_rod`` (the default box with the weight anywhere between its two positions: one policy
+for both rods), and ``fitted:PATH`` around a model fitted by ``twin.identify``: PATH is that
+tool's report, ``identify.json`` or the report folder holding it; each fitted parameter then
+ranges over its value ±3σ (the fit's standard errors, clipped to identify's bounds), the rest as in
 ``default``. Sample such a box on the fitted model (``--model NAME`` of identify's ``--out``).
 
 The speed loop's time constant τ is the intvelocity servo's kv/kp (its mean delay, see
@@ -212,7 +213,24 @@ WIDE = Box(
     ),
 )
 
-BOXES = {b.name: b for b in (DEFAULT, WIDE)}
+#: The rod lengths of the two positions of the weight, each with the default box's ±5 % [m].
+ANY_ROD_LENGTH_M = (0.95 * 0.135, 1.05 * 0.29)
+
+ANY_ROD = Box(
+    "any_rod",
+    (
+        Range(
+            "rod_length_m",
+            *ANY_ROD_LENGTH_M,
+            kind="absolute",
+            why="one policy for the weight anywhere on the rod: from the short rod's default box "
+            "(0.135 m - 5 %) to the long rod's (0.29 m + 5 %)",
+        ),
+        *DEFAULT.ranges[1:],
+    ),
+)
+
+BOXES = {b.name: b for b in (DEFAULT, WIDE, ANY_ROD)}
 FITTED_PREFIX = "fitted:"
 
 

@@ -148,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--randomize",
         metavar="BOX",
-        help="domain randomisation: draw the rig from BOX (twin.boxes: default, wide, "
+        help="domain randomisation: draw the rig from BOX (twin.boxes: default, wide, any_rod, "
         "fitted:REPORT) at the start and anew at every bring-down and hard-limit reset, "
         "seeded by --seed; the draws go into metrics.jsonl and train.rrd (/rig); the "
         "noise-free trials stay on --model itself. With --link can the DSP emulator's twin "
