@@ -9,9 +9,11 @@ from hanging rest (``twin.trial``, in parallel worker processes), judged by ``ev
 The policy is resolved as ``eval.rollout`` does; a reference controller (``energy_lqr``) is
 designed from the nominal ``--model``, as it would be for a rig nobody has identified, and
 runs on the drawn rig. Writes into ``logs/robustness-…/`` (or ``--out``) ``robustness.json``
-(the box, per rig its parameters and metrics, the table) and ``robustness.png`` (held or not
-over pairs of parameters: where it fails), and prints the table: the share held, the swing-up
-time of the held rigs (median, 90th percentile, worst), how many rigs used a safeguard, and
+(the box, per rig its parameters and metrics, the table), ``robustness.png`` (held or not
+over pairs of parameters: where it fails) and each rig not held as an MJCF model,
+``not_held/rig-NN.xml`` (NN its index in the JSON), to open in the viewer or to train and
+fine-tune on (``python -m twin.train --model PATH``), and prints the table: the share held,
+the swing-up time of the held rigs (median, 90th percentile, worst), how many rigs used a safeguard, and
 the RMS of x − x_ref over the upright stretch.
 """
 
@@ -30,7 +32,7 @@ from tqdm import tqdm
 import twin
 from eval.metrics import trial_metrics
 from eval.policies import make_policy
-from twin import boxes
+from twin import boxes, models
 from twin.cli import positive, user_errors_reported
 from twin.figures import save_figure
 from twin.files import timestamped_output, write_text_atomically
@@ -156,6 +158,16 @@ def plot_failures(box: boxes.Box, rigs: list[dict], metrics: list[dict], path: P
     save_figure(fig, path)
 
 
+def write_rigs_not_held(result: dict, folder: Path) -> list[Path]:
+    """Each rig of ``result`` (``main``'s) that was not held as an MJCF model in ``folder``."""
+    note = f"drawn by eval.robustness from box {result['box']['name']} (seed {result['seed']})"
+    return [
+        models.write_variant(result["model"], rig["variant"], folder / f"rig-{i:02d}.xml", note)
+        for i, rig in enumerate(result["rigs"])
+        if not rig["metrics"]["held"]
+    ]
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(
         prog="python -m eval.robustness",
@@ -208,6 +220,7 @@ def main(argv: list[str] | None = None) -> dict:
             f"{args.policy} on {args.model}, box {box.name}: {table['held']}/{table['rigs']} held"
         )
         plot_failures(box, rigs, metrics, out / "robustness.png", title)
+        write_rigs_not_held(result, out / "not_held")
     print(f"{out}: {title}")
     print(table_text(table))
     return result

@@ -19,10 +19,18 @@ def test_the_same_seed_gives_the_same_rigs_and_table(tmp_path):
     assert set(first["rigs"][0]["values"]) == {r["parameter"] for r in first["box"]["ranges"]}
 
 
-def test_a_rig_far_outside_the_box_shows_up_as_not_held():
+def test_a_rig_far_outside_the_box_shows_up_as_not_held_and_is_written_as_a_model(tmp_path):
     nominal, late = {}, {"servo_delay_s": 0.3}
     metrics = robustness.evaluate("energy_lqr", "long_rod", [nominal, late], seconds=14, workers=2)
     assert [m["held"] for m in metrics] == [True, False]
+    result = {"model": "long_rod", "seed": 0, "box": {"name": "test"}}
+    result["rigs"] = [
+        {"variant": v, "metrics": m} for v, m in zip([nominal, late], metrics, strict=True)
+    ]
+    (written,) = robustness.write_rigs_not_held(result, tmp_path)
+    assert written == tmp_path / "rig-01.xml"
+    again = robustness.evaluate("energy_lqr", str(written), [{}], seconds=14, workers=1)
+    assert again == metrics[1:]  # the written model is the rig that failed
     table = robustness.summary_table(metrics)
     assert table["held"] == 1 and table["held_share"] == 0.5
     assert table["swing_up_time_s"]["median"] == metrics[0]["swing_up_time_s"]

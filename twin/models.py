@@ -13,6 +13,7 @@ from pathlib import Path
 import mujoco
 
 from twin.cli import InputError
+from twin.files import write_text_atomically
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 #: The model's custom numeric holding the θ encoder's offset [rad]: the encoder reads
@@ -97,6 +98,22 @@ def variant(model: str | Path, **params: float) -> mujoco.MjModel:
         return model_spec.compile()
     except ValueError as error:
         raise InputError(f"model {str(model)!r} does not compile: {error}") from None
+
+
+def write_variant(model: str | Path, params: dict[str, float], out: Path, note: str) -> Path:
+    """The model with ``params`` changed (see ``spec``) as a standalone MJCF at ``out``, loadable
+    like any rig model; ``note`` (where the values came from) goes in as its custom text
+    ``origin``. Written atomically, only if it compiles, and checked by loading it back."""
+    model_spec = spec(model, **params)
+    model_spec.modelname = out.stem
+    origin = model_spec.text("origin") or model_spec.add_text()
+    origin.name = "origin"
+    origin.data = note
+    model_spec.compile()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomically(out, model_spec.to_xml())
+    load(out)
+    return out
 
 
 def load(model: str | Path) -> mujoco.MjModel:
