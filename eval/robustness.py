@@ -13,8 +13,8 @@ runs on the drawn rig. Writes into ``logs/robustness-…/`` (or ``--out``) ``rob
 over pairs of parameters: where it fails) and each rig not held as an MJCF model,
 ``not_held/rig-NN.xml`` (NN its index in the JSON), to open in the viewer or to train and
 fine-tune on (``python -m twin.train --model PATH``), and prints the table: the share held,
-the swing-up time of the held rigs (median, 90th percentile, worst), how many rigs used a safeguard, and
-the RMS of x − x_ref over the upright stretch.
+the swing-up time of the held rigs (median, 90th percentile, worst), how many rigs used a
+safeguard, and the RMS of x − x_ref over the upright stretch.
 """
 
 from __future__ import annotations
