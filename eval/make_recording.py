@@ -24,7 +24,9 @@ once it has arrived.
 
 Files: ``synthetic-<model>[-nominal]-<experiment>-seed<N>.<suffix>`` and the metadata
 ``….json`` beside them (``"synthetic": true``, the true parameters, noise, latency, what the
-DSP and the bus counted), which ``twin.can.bus_log.read_recording`` reads with the log.
+DSP and the bus counted), which ``twin.can.bus_log.read_recording`` reads with the log; and
+the true rig as an MJCF model, ``…-rig.xml`` (its physics and θ offset, not its encoder noise),
+to evaluate on it what was identified and trained from the recording (``--model PATH``).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ import twin
 from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.dense import join_named
+from twin import models
 from twin.actors import actor_file, check_fits_the_twin
 from twin.can import protocol
 from twin.can.bus import SimulatedBus
@@ -308,11 +311,18 @@ def _make_recordings(args: argparse.Namespace, command: str) -> dict:
         control=control,
         command=command,
     )
+    rig_model = models.write_variant(
+        args.model,
+        model_params(args.model, rig.parameters),
+        args.out / f"{name}-rig.xml",
+        f"the true rig of the synthetic recordings {name} (without their encoder noise)",
+    )
     load = 100 * metadata["bus_load"]
     print(
         f"{len(paths)} synthetic recordings of {seconds:g} s ({metadata['frames']} frames, "
         f"bus load {load:.1f} %) in {time.perf_counter() - started:.1f} s: "
         + ", ".join(str(p) for p in paths)
+        + f"; the true rig as a model: {rig_model}"
     )
     return metadata
 

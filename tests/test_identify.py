@@ -95,6 +95,17 @@ def test_the_fitted_model_loads_trains_and_keeps_every_value(tmp_path):
     assert models.load(path).actuator_delay[0] == pytest.approx(values["servo_delay_s"])
 
 
+def test_the_recordings_true_rig_is_written_as_a_model(tmp_path):
+    from eval import make_recording as tool
+
+    tool.main(["--seconds", "0.5", "--formats", "log", "--out", str(tmp_path)])
+    (rig,) = tmp_path.glob("*-rig.xml")
+    assert rig.name == "synthetic-long_rod-identification-seed0-rig.xml"
+    read_back = identify.nominal_values(rig)
+    for name, value in true_parameters("long_rod").items():
+        assert read_back[name] == pytest.approx(value, rel=1e-9, abs=1e-12), name
+
+
 def test_the_models_own_values_give_the_model():
     nominal = identify.nominal_values("long_rod")
     same, original = (
