@@ -52,6 +52,9 @@ class DDPGConfig:
     target_noise_clip: float = 0.5  # c: ε̃ ~ N(0, σ̃²) clipped to ±c (action units)
     actor_delay: int = 1  # TD3's policy delay: actor and targets step every actor_delay-th update
     n_step: int = 1  # steps of a stored transition's return (agents.memory; report: 1)
+    # Control steps at the start in which only the critic learns, the actor staying as it
+    # started: a prior's actor with a fresh critic (fine-tuning); 0: none (report)
+    critic_warmup_steps: int = 0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -130,6 +133,12 @@ class DDPGConfig:
             self.actor_preactivation_penalty == 0 or self.actor_output_bound is not None,
             "actor_preactivation_penalty",
             "0 with actor_output_bound=None (a linear output has no tanh to keep off its bound)",
+        )
+        _require(
+            self,
+            _is_int(self.critic_warmup_steps) and self.critic_warmup_steps >= 0,
+            "critic_warmup_steps",
+            "an int >= 0",
         )
         for name in ("huber_critic_loss", "twin_critics"):
             _require(self, isinstance(getattr(self, name), bool), name, "a bool")

@@ -30,6 +30,11 @@ TD3's three parts (Fujimoto et al. 2018) are options of DDPGConfig, all off by d
   critics' on every update. When the actor steps, its gradient still uses q̂_1 before q̂_1's
   step, as above.
 
+`critic_warmup_steps` N (0 by default): in control steps k < N only the critics step (and the
+soft updates go on; the target actor stays equal to the unchanged actor). A prior's actor
+with a fresh critic would otherwise follow that critic's random gradient away from what it
+knew before the critic has learned anything (fine-tuning, twin.train --init-from).
+
 torch runs with one thread (set in the constructor, for the whole process): these matrices
 are small, and a second thread on a 2-core machine under load made them 6-10 times slower
 (libraries.md).
@@ -144,6 +149,7 @@ class DDPG:
         work.fill(self.memory)
         self.update_count += 1
         actor_steps = self.update_count % config.actor_delay == 0
+        actor_learns = actor_steps and step >= config.critic_warmup_steps
 
         # Estimation target r + γ·d·min_i q̂_{w̃_q,i}(o_{k+1}, ã_{k+1}), ã = p̂_{w̃_p}(o_{k+1}) (+ ε̃).
         work.next_input_action.copy_(work.target_actor.forward())
@@ -160,7 +166,7 @@ class DDPG:
             critic_pass.forward()
             critic_loss += work.critic_cost(i, config.huber_critic_loss)
             critic_pass.backward()
-        if actor_steps:
+        if actor_learns:
             work.actor.backward()
 
         critic_lr, actor_lr = self.critic_lr(step), self.actor_lr(step)
@@ -168,8 +174,9 @@ class DDPG:
             if config.critic_grad_clip_norm is not None:
                 _clip_norm_(critic.grad, config.critic_grad_clip_norm)
             adam.step(critic_lr)
-        if actor_steps:
+        if actor_learns:
             self.actor_adam.step(actor_lr)
+        if actor_steps:
             for target, net in self._soft_updated:
                 target.params.lerp_(net.params, config.kappa)
         return {

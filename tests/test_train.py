@@ -190,13 +190,16 @@ def test_a_run_from_a_shipped_actor_starts_from_it_with_short_run_defaults(tmp_p
     assert c.ou_sigma_init == train.FINE_TUNING_SIGMA_INIT < DDPGConfig().ou_sigma_init
     assert c.actor_lr_init == pytest.approx(DDPGConfig().actor_lr_init * 0.1)
     assert c.critic_lr_init == DDPGConfig().critic_lr_init  # a fresh critic: the report's
+    # ... which learns alone first, while the prior acts
+    assert c.critic_warmup_steps == round(train.FINE_TUNING_CRITIC_WARMUP_S / 0.02) > 0
     assert (
         new_agent(["--init-from", "long_rod", "--agent", "ou_sigma_init=0.1"]).config.ou_sigma_init
         == 0.1
     )
     out = tmp_path / "tuned"
     short = ["--minutes", "0.05", "--eval-seconds", "1", "--no-progress"]
-    train.main(["--model", "long_rod", "--init-from", "long_rod", "--out", str(out), *short])
+    warm_up = ["--agent", "critic_warmup_steps=100"]  # of the run's 150 steps
+    train.main(["--init-from", "long_rod", "--out", str(out), *warm_up, *short])
     tuned = load_file(out / "actor.safetensors")
     assert not np.array_equal(tuned["actor.0.weight"], prior["actor.0.weight"])
     assert json.loads((out / "config.json").read_text())["train"]["init_from"].endswith(
@@ -211,6 +214,7 @@ def test_a_run_from_a_run_folder_starts_from_its_actor_and_critic(run_dir):
         expected = getattr(saved, net.removeprefix("target_"))
         np.testing.assert_array_equal(params(getattr(agent, net)), params(expected), net)
     assert agent.config.critic_lr_init == pytest.approx(DDPGConfig().critic_lr_init * 0.1)
+    assert agent.config.critic_warmup_steps == 0  # its critic knows the actor already
 
 
 def test_a_finished_run_resumed_writes_its_outputs_again(run_dir, tmp_path):

@@ -55,9 +55,12 @@ from twin.trainer import (
 #: A fine-tuning run (--init-from) starts from a policy that already swings up: exploration a
 #: quarter of the report's σ^init, lest it knock the pole off what the prior holds, and
 #: learning rates a tenth of the report's (the critic's only if it was loaded: a fresh critic
-#: learns from scratch). Defaults beneath --agent, which overrides them.
+#: learns from scratch). A fresh critic first learns alone for FINE_TUNING_CRITIC_WARMUP_S
+#: (DDPGConfig.critic_warmup_steps) while the prior acts. Defaults beneath --agent, which
+#: overrides them.
 FINE_TUNING_SIGMA_INIT = DDPGConfig().ou_sigma_init / 4
 FINE_TUNING_LR_SCALE = 0.1
+FINE_TUNING_CRITIC_WARMUP_S = 20.0
 #: The networks' shape, taken from the checkpoint a fine-tuning run starts from.
 ARCHITECTURE = ("actor_hidden", "critic_hidden", "leaky_alpha", "actor_output_bound")
 #: The checkpoints --init-from reads.
@@ -160,7 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="fine-tune: start from a shipped actor (long_rod, short_rod), an actor or agent "
         ".safetensors file, or a run folder (its agent.safetensors: actor and critic); targets "
         f"start equal to them, σ^init is {FINE_TUNING_SIGMA_INIT:g} and the learning rates "
-        f"×{FINE_TUNING_LR_SCALE:g} (the critic's if it was loaded) unless --agent sets them",
+        f"×{FINE_TUNING_LR_SCALE:g} (the critic's if it was loaded; a fresh critic learns "
+        f"alone for the first {FINE_TUNING_CRITIC_WARMUP_S:g} s) unless --agent sets them",
     )
     overrides.add_option(parser, "--agent", DDPGConfig, AGENT_SET_BY, "actor_output_bound=none")
     overrides.add_option(
@@ -250,7 +254,7 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
         config = dataclasses.replace(config, init_from=str(start))
         prior_checkpoint = checkpoint.read(start, START_KINDS)
         check_fits_the_twin(start, prior_checkpoint.config.obs_dim)
-        prior = fine_tuning_defaults(prior_checkpoint, args.recipe_agent)
+        prior = fine_tuning_defaults(prior_checkpoint, args.recipe_agent, control.dt_s)
     agent = DDPGConfig(
         **args.recipe_agent | prior | dict(args.agent),
         total_steps=config.steps(control.dt_s),
@@ -267,10 +271,10 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
     return config, agent, link
 
 
-def fine_tuning_defaults(prior: checkpoint.Checkpoint, recipe_agent: dict) -> dict:
+def fine_tuning_defaults(prior: checkpoint.Checkpoint, recipe_agent: dict, dt_s: float) -> dict:
     """The agent's fields a run that starts from ``prior`` takes by default: its networks'
     shape, and the exploration and learning rates of a short run (``FINE_TUNING_*``: the
-    recipe's learning rates scaled)."""
+    recipe's learning rates scaled), with a critic warm-up if ``prior`` holds no critic."""
     defaults, scale = DDPGConfig(**recipe_agent), FINE_TUNING_LR_SCALE
     fields = {name: getattr(prior.config, name) for name in ARCHITECTURE}
     fields |= {"ou_sigma_init": FINE_TUNING_SIGMA_INIT}
@@ -278,6 +282,8 @@ def fine_tuning_defaults(prior: checkpoint.Checkpoint, recipe_agent: dict) -> di
     for net in networks:
         for end in ("init", "final"):
             fields[f"{net}_lr_{end}"] = getattr(defaults, f"{net}_lr_{end}") * scale
+    if prior.kind == checkpoint.ACTOR:
+        fields["critic_warmup_steps"] = round(FINE_TUNING_CRITIC_WARMUP_S / dt_s)
     return fields
 
 
