@@ -2,9 +2,12 @@
 
     python -m eval.ship RUN_DIR --name long_rod
 
-Writes ``models/policies/<name>.safetensors`` (the run's actor) and ``<name>.json``: the exact
+Writes ``models/policies/<name>.safetensors`` (the run's actor), ``<name>.json``: the exact
 ``python -m twin.train`` command that reproduces the run (same seed, same result), and the
-metrics of a 20 s noise-free rollout from hanging rest on the run's model.
+metrics of a 20 s noise-free rollout from hanging rest on the run's model; and
+``models/policies/agents/<name>.safetensors``, the run's actor and critic, which
+``twin.train --init-from <name>`` fine-tunes (a prior's critic that knows its actor holds a
+failing rig within a minute or two, where a fresh one first has to learn).
 """
 
 from __future__ import annotations
@@ -16,10 +19,11 @@ import re
 import shutil
 from pathlib import Path
 
+from agents import DDPG
 from agents.config import DDPGConfig
 from eval.reference import REFERENCE_CONTROLLERS
 from eval.rollout import rollout
-from twin.actors import POLICIES_DIR
+from twin.actors import AGENTS_SUBDIR, POLICIES_DIR
 from twin.cli import InputError, user_errors_reported
 from twin.files import write_text_atomically, written_atomically
 from twin.train import TrainConfig
@@ -37,7 +41,7 @@ _OPTIONS = {
     "init_from": "--init-from",
 }
 #: What a finished run folder holds that shipping needs (``python -m twin.train`` writes them).
-RUN_FILES = ("config.json", "actor.safetensors")
+RUN_FILES = ("config.json", "actor.safetensors", "agent.safetensors")
 
 
 def train_command(config: dict) -> str:
@@ -102,9 +106,15 @@ def ship(run: Path, name: str, seconds: float = 20.0) -> dict:
     config = run_config(run)
     # The rollout first: an actor that does not load or run is not shipped.
     _, metrics = rollout(run / "actor.safetensors", config["train"]["model"], seconds=seconds)
-    POLICIES_DIR.mkdir(parents=True, exist_ok=True)
-    with written_atomically(POLICIES_DIR / f"{name}.safetensors") as partial:
-        shutil.copyfile(run / "actor.safetensors", partial)
+    DDPG.load(run / "agent.safetensors")  # and an agent that does not load is not either
+    agents_dir = POLICIES_DIR / AGENTS_SUBDIR
+    agents_dir.mkdir(parents=True, exist_ok=True)
+    for source, target in (
+        (run / "actor.safetensors", POLICIES_DIR / f"{name}.safetensors"),
+        (run / "agent.safetensors", agents_dir / f"{name}.safetensors"),
+    ):
+        with written_atomically(target) as partial:
+            shutil.copyfile(source, partial)
     card = {
         "command": train_command(config),
         "seed": config["train"]["seed"],
@@ -112,6 +122,7 @@ def ship(run: Path, name: str, seconds: float = 20.0) -> dict:
         "evaluation": f"python -m eval.rollout --policy {name} --model "
         f"{config['train']['model']} --seconds {seconds:g}",
         "metrics": metrics,
+        "agent": f"models/policies/{AGENTS_SUBDIR}/{name}.safetensors",
     }
     write_text_atomically(POLICIES_DIR / f"{name}.json", json.dumps(card, indent=1) + "\n")
     return card

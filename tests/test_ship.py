@@ -11,7 +11,7 @@ from agents.checkpoint import CheckpointError
 from agents.config import DDPGConfig
 from eval import ship
 from eval.ship import train_command
-from twin import train
+from twin import actors, train
 from twin.config import ControlConfig
 
 
@@ -47,7 +47,28 @@ def test_an_actor_that_does_not_load_is_not_shipped(tmp_path, monkeypatch):
     run = tmp_path / "run"
     run.mkdir()
     (run / "config.json").write_text(json.dumps(config_json(train.TrainConfig(), DDPGConfig())))
-    (run / "actor.safetensors").write_bytes(b"not a checkpoint")
+    for name in ("actor", "agent"):
+        (run / f"{name}.safetensors").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="not a readable safetensors file"):
         ship.ship(run, "broken")
     assert not (tmp_path / "policies").exists()
+
+
+def test_a_shipped_policy_brings_its_critic_to_fine_tuning(tmp_path, monkeypatch):
+    policies = tmp_path / "policies"
+    monkeypatch.setattr(ship, "POLICIES_DIR", policies)
+    monkeypatch.setattr(actors, "POLICIES_DIR", policies)
+    monkeypatch.setattr(actors, "SHIPPED_AGENTS_DIR", policies / actors.AGENTS_SUBDIR)
+    run = tmp_path / "run"
+    short = ["--minutes", "0.05", "--eval-seconds", "1", "--no-progress"]
+    train.main(["--model", "short_rod", "--seed", "1", "--out", str(run), *short])
+    card = ship.ship(run, "tiny", seconds=1.0)
+    assert card["agent"] == "models/policies/agents/tiny.safetensors"
+    for shipped, made in (("tiny.safetensors", "actor"), ("agents/tiny.safetensors", "agent")):
+        assert (policies / shipped).read_bytes() == (run / f"{made}.safetensors").read_bytes()
+    assert actors.actor_or_run_file("tiny") == policies / "agents" / "tiny.safetensors"
+    assert actors.actor_file("tiny") == policies / "tiny.safetensors"  # the controller's
+    args = train.parse_args(train.build_parser(), ["--model", "short_rod", "--init-from", "tiny"])
+    _, _, agent_config, _ = train.new_run(train.build_parser(), args)
+    assert agent_config.critic_warmup_steps == 0  # the critic came with it
+    assert agent_config.critic_lr_init == pytest.approx(DDPGConfig().critic_lr_init * 0.1)

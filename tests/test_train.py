@@ -180,9 +180,10 @@ def params(net) -> np.ndarray:
     return net.params.numpy().copy()
 
 
-def test_a_run_from_a_shipped_actor_starts_from_it_with_short_run_defaults(tmp_path):
-    prior = load_file(MODELS_DIR / "policies" / "long_rod.safetensors")
-    agent = new_agent(["--init-from", "long_rod"])
+def test_a_run_from_an_actor_alone_starts_from_it_with_short_run_defaults(tmp_path):
+    actor = MODELS_DIR / "policies" / "long_rod.safetensors"  # the file, not its shipped agent
+    prior = load_file(actor)
+    agent = new_agent(["--init-from", str(actor)])
     for i in range(len(agent.config.actor_sizes) - 1):
         np.testing.assert_array_equal(agent.policy.weights[i], prior[f"actor.{i}.weight"])
     np.testing.assert_array_equal(params(agent.target_actor), params(agent.actor))
@@ -193,18 +194,16 @@ def test_a_run_from_a_shipped_actor_starts_from_it_with_short_run_defaults(tmp_p
     # ... which learns alone first, while the prior acts
     assert c.critic_warmup_steps == round(train.FINE_TUNING_CRITIC_WARMUP_S / 0.02) > 0
     assert (
-        new_agent(["--init-from", "long_rod", "--agent", "ou_sigma_init=0.1"]).config.ou_sigma_init
+        new_agent(["--init-from", str(actor), "--agent", "ou_sigma_init=0.1"]).config.ou_sigma_init
         == 0.1
     )
     out = tmp_path / "tuned"
     short = ["--minutes", "0.05", "--eval-seconds", "1", "--no-progress"]
     warm_up = ["--agent", "critic_warmup_steps=100"]  # of the run's 150 steps
-    train.main(["--init-from", "long_rod", "--out", str(out), *warm_up, *short])
+    train.main(["--init-from", str(actor), "--out", str(out), *warm_up, *short])
     tuned = load_file(out / "actor.safetensors")
     assert not np.array_equal(tuned["actor.0.weight"], prior["actor.0.weight"])
-    assert json.loads((out / "config.json").read_text())["train"]["init_from"].endswith(
-        "long_rod.safetensors"
-    )
+    assert json.loads((out / "config.json").read_text())["train"]["init_from"] == str(actor)
 
 
 def test_a_run_from_a_run_folder_starts_from_its_actor_and_critic(run_dir):

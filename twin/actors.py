@@ -2,7 +2,9 @@
 
 A shipped actor is named by its file's stem (``long_rod``, ``short_rod``); any other is a
 ``.safetensors`` path (an actor, agent or training-state checkpoint of ``agents``). A
-training run's folder stands for its ``agent.safetensors`` (actor and critic).
+training run's folder stands for its ``agent.safetensors`` (actor and critic). A shipped
+policy's agent, the actor with the critic it learned beside (``eval.ship``), lies in
+``models/policies/agents/``: a fine-tuning run started from the policy's name starts from both.
 """
 
 from __future__ import annotations
@@ -14,6 +16,9 @@ from twin.cli import InputError
 from twin.models import MODELS_DIR
 
 POLICIES_DIR = MODELS_DIR / "policies"
+#: Where in POLICIES_DIR the shipped policies' agents (actor and critic) lie.
+AGENTS_SUBDIR = "agents"
+SHIPPED_AGENTS_DIR = POLICIES_DIR / AGENTS_SUBDIR
 #: The width of the twin's observation (eq. obs_design), the input an actor must take.
 OBS_DIM = DDPGConfig().obs_dim
 
@@ -39,8 +44,12 @@ def actor_file(policy: str | Path, *, also_allowed: str = "") -> Path:
 
 
 def actor_or_run_file(source: str | Path) -> Path:
-    """The checkpoint to start from: a run folder's ``agent.safetensors``, or ``actor_file``."""
+    """The checkpoint to start from: a run folder's ``agent.safetensors``, a shipped policy's
+    agent where one was shipped, or ``actor_file``."""
     path = Path(source)
+    shipped_agent = SHIPPED_AGENTS_DIR / f"{source}.safetensors"
+    if path.parent == Path(".") and path.suffix != ".safetensors" and shipped_agent.is_file():
+        return shipped_agent
     if path.is_dir():
         agent = path / "agent.safetensors"
         if not agent.is_file():

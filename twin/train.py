@@ -160,8 +160,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--init-from",
         metavar="ACTOR_OR_RUN",
-        help="fine-tune: start from a shipped actor (long_rod, short_rod), an actor or agent "
-        ".safetensors file, or a run folder (its agent.safetensors: actor and critic); targets "
+        help="fine-tune: start from a shipped policy (long_rod, short_rod: its actor and the "
+        "critic shipped with it), an actor or agent .safetensors file, or a run folder (its "
+        "agent.safetensors: actor and critic); targets "
         f"start equal to them, σ^init is {FINE_TUNING_SIGMA_INIT:g} and the learning rates "
         f"×{FINE_TUNING_LR_SCALE:g} (the critic's if it was loaded; a fresh critic learns "
         f"alone for the first {FINE_TUNING_CRITIC_WARMUP_S:g} s) unless --agent sets them",
