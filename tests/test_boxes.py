@@ -80,3 +80,18 @@ def test_an_unknown_box_or_a_foreign_report_is_a_clear_error(tmp_path):
         boxes.box(f"fitted:{tmp_path / 'identify.json'}")
     with pytest.raises(FileNotFoundError):
         boxes.box(f"fitted:{tmp_path / 'gone.json'}")
+
+
+def test_a_corner_sets_the_named_ends_and_leaves_the_rest():
+    nominal = boxes.model_values("long_rod")
+    rig = boxes.corner(boxes.DEFAULT, "long_rod", rod_length_m="high", servo_delay_s="high")
+    assert rig == {
+        "rod_length_m": pytest.approx(1.05 * nominal["rod_length_m"]),
+        "servo_delay_s": 0.015,
+    }
+    low = boxes.corner(boxes.DEFAULT, "long_rod", theta_offset_rad="low")
+    assert low["theta_offset_rad"] == pytest.approx(nominal["theta_offset_rad"] - 0.01)
+    with pytest.raises(ValueError, match="unknown"):
+        boxes.corner(boxes.DEFAULT, "long_rod", rod_length_m="middle")
+    with pytest.raises(ValueError, match="unknown"):
+        boxes.corner(boxes.DEFAULT, "long_rod", servo_kp="low")

@@ -67,6 +67,11 @@ class Range:
             u = math.exp(rng.uniform(math.log(self.low), math.log(self.high)))
         else:
             u = rng.uniform(self.low, self.high)
+        return self.at(value, u)
+
+    def at(self, value: float, u: float) -> float:
+        """The parameter's value for ``u`` (one of the range's numbers, e.g. an end) on a
+        model where it is ``value``."""
         return {"factor": value * u, "shift": value + u, "absolute": u}[self.kind]
 
 
@@ -276,6 +281,19 @@ def draw(box: Box, model: str | Path, rng: np.random.Generator) -> dict[str, flo
     """One rig from ``box`` around ``model``: a value per ranged parameter (the box's names)."""
     values = model_values(model)
     return {r.parameter: r.draw(values[r.parameter], rng) for r in box.ranges}
+
+
+def corner(box: Box, model: str | Path, **ends: str) -> dict[str, float]:
+    """The rig at ends of ``box``'s ranges, ``ends`` naming per parameter ``"low"`` or
+    ``"high"``; every other parameter the model's (as box values, like ``draw``)."""
+    values, ranges = model_values(model), {r.parameter: r for r in box.ranges}
+    unknown = set(ends) - set(ranges) or {e for e in ends.values() if e not in ("low", "high")}
+    if unknown:
+        raise ValueError(f"corner of box {box.name!r}: unknown {sorted(unknown)}")
+    return {
+        name: ranges[name].at(values[name], getattr(ranges[name], end))
+        for name, end in ends.items()
+    }
 
 
 def variant_params(model: str | Path, values: dict[str, float]) -> dict[str, float]:
