@@ -36,9 +36,13 @@ Recipe = dict[str, dict[str, object]]
 
 #: Recipes by name. ``report``: the report's Tab. symbollist as DDPGConfig and TrainConfig hold
 #: it (30 simulated minutes, one update per control step), with the twin's two departures that
-#: are their defaults (agents/README.md).
+#: are their defaults (agents/README.md). ``robust``: the report's, with the rig redrawn from
+#: the default uncertainty box at every restart (domain randomisation, twin.boxes): the
+#: recipe of the shipped policies, which hold on rigs that are not the model (README,
+#: "Robustness").
 NAMED: dict[str, Recipe] = {
     "report": {"train": {}, "agent": {}},
+    "robust": {"train": {"randomize": "default"}, "agent": {}},
 }
 #: The recipe of a run that names none.
 DEFAULT = "report"
