@@ -4,7 +4,8 @@
 
 Writes ``models/policies/<name>.safetensors`` (the run's actor), ``<name>.json``: the exact
 ``python -m twin.train`` command that reproduces the run (same seed, same result), and the
-metrics of a 20 s noise-free rollout from hanging rest on the run's model; and
+metrics of a 20 s noise-free rollout from hanging rest on the run's model (and on each model
+of ``--also-on``); and
 ``models/policies/agents/<name>.safetensors``, the run's actor and critic, which
 ``twin.train --init-from <name>`` fine-tunes (a prior's critic that knows its actor holds a
 failing rig within a minute or two, where a fresh one first has to learn).
@@ -102,10 +103,15 @@ def policy_name(text: str) -> str:
     return text
 
 
-def ship(run: Path, name: str, seconds: float = 20.0) -> dict:
+def ship(run: Path, name: str, seconds: float = 20.0, also_on: tuple[str, ...] = ()) -> dict:
+    """Ship the run's actor and agent as ``name``, with a card: how it was made, and its
+    rollout on the run's model (and on each of ``also_on``: a policy for several rigs)."""
     config = run_config(run)
-    # The rollout first: an actor that does not load or run is not shipped.
+    # The rollouts first: an actor that does not load or run is not shipped.
     _, metrics = rollout(run / "actor.safetensors", config["train"]["model"], seconds=seconds)
+    also = {
+        model: rollout(run / "actor.safetensors", model, seconds=seconds)[1] for model in also_on
+    }
     DDPG.load(run / "agent.safetensors")  # and an agent that does not load is not either
     agents_dir = POLICIES_DIR / AGENTS_SUBDIR
     agents_dir.mkdir(parents=True, exist_ok=True)
@@ -122,6 +128,7 @@ def ship(run: Path, name: str, seconds: float = 20.0) -> dict:
         "evaluation": f"python -m eval.rollout --policy {name} --model "
         f"{config['train']['model']} --seconds {seconds:g}",
         "metrics": metrics,
+        **({"metrics_also_on": also} if also else {}),
         "agent": f"models/policies/{AGENTS_SUBDIR}/{name}.safetensors",
     }
     write_text_atomically(POLICIES_DIR / f"{name}.json", json.dumps(card, indent=1) + "\n")
@@ -132,9 +139,16 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="python -m eval.ship", description=__doc__)
     parser.add_argument("run", type=Path, help="a finished twin.train run directory")
     parser.add_argument("--name", required=True, type=policy_name, help="name of the policy")
+    parser.add_argument(
+        "--also-on",
+        nargs="+",
+        default=(),
+        metavar="MODEL",
+        help="models to roll the policy out on besides the run's (e.g. short_rod for any_rod)",
+    )
     args = parser.parse_args(argv)
     with user_errors_reported(parser):
-        card = ship(args.run, args.name)
+        card = ship(args.run, args.name, also_on=tuple(args.also_on))
     print(json.dumps({k: card[k] for k in ("command", "evaluation")}, indent=1))
     return card
 

@@ -54,7 +54,9 @@ def test_an_actor_that_does_not_load_is_not_shipped(tmp_path, monkeypatch):
     assert not (tmp_path / "policies").exists()
 
 
-def test_a_shipped_policy_brings_its_critic_to_fine_tuning(tmp_path, monkeypatch):
+def test_a_shipped_policy_brings_its_critic_to_fine_tuning_and_its_card_other_rods(
+    tmp_path, monkeypatch
+):
     policies = tmp_path / "policies"
     monkeypatch.setattr(ship, "POLICIES_DIR", policies)
     monkeypatch.setattr(actors, "POLICIES_DIR", policies)
@@ -62,8 +64,10 @@ def test_a_shipped_policy_brings_its_critic_to_fine_tuning(tmp_path, monkeypatch
     run = tmp_path / "run"
     short = ["--minutes", "0.05", "--eval-seconds", "1", "--no-progress"]
     train.main(["--model", "short_rod", "--seed", "1", "--out", str(run), *short])
-    card = ship.ship(run, "tiny", seconds=1.0)
+    card = ship.ship(run, "tiny", seconds=1.0, also_on=("long_rod",))
     assert card["agent"] == "models/policies/agents/tiny.safetensors"
+    assert set(card["metrics_also_on"]) == {"long_rod"}
+    assert card["metrics_also_on"]["long_rod"]["seconds"] == card["metrics"]["seconds"] == 1.0
     for shipped, made in (("tiny.safetensors", "actor"), ("agents/tiny.safetensors", "agent")):
         assert (policies / shipped).read_bytes() == (run / f"{made}.safetensors").read_bytes()
     assert actors.actor_or_run_file("tiny") == policies / "agents" / "tiny.safetensors"
