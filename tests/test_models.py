@@ -97,6 +97,26 @@ def test_variant_changes_physical_parameters():
         models.variant("long_rod", bob_mass_kg=float("nan"))
 
 
+def test_a_written_variant_loads_and_varies_as_the_model_it_came_from(tmp_path):
+    changed = {"rod_length_m": 0.31, "hinge_damping_nms": 0.001, "servo_delay_s": 0.01}
+    path = models.write_variant("long_rod", changed, tmp_path / "rig.xml", "a test rig")
+    assert models.spec(path).text("origin").data == "a test rig"
+    for again in ({}, {"rod_length_m": 0.28, "bob_mass_kg": 0.33}):
+        written, direct = (
+            models.variant(path, **again),
+            models.variant("long_rod", **changed | again),
+        )
+        for field in (
+            "geom_size",
+            "geom_pos",
+            "body_mass",
+            "body_inertia",
+            "body_ipos",
+            "dof_damping",
+        ):
+            np.testing.assert_allclose(getattr(written, field), getattr(direct, field), atol=1e-12)
+
+
 def test_theta_offset_is_a_signed_custom_numeric(tmp_path):
     assert models.theta_offset_rad(models.load("long_rod")) == 0.0
     assert models.theta_offset_rad(models.variant("long_rod", theta_offset_rad=-0.02)) == -0.02

@@ -144,7 +144,12 @@ def _check_names(model_spec: mujoco.MjSpec, path: Path) -> None:
 
 
 def _set_rod_length(model_spec: mujoco.MjSpec, length_m: float) -> None:
-    model_spec.geom("rod").fromto = [0.0, 0.0, 0.0, 0.0, 0.0, length_m]
+    """The rod from the hinge up to ``length_m`` and the bob at its end. A model written
+    through MjSpec (``write_variant``) holds the rod as pos and quat, which MuJoCo refuses
+    beside a fromto: they are reset, fromto alone places the rod."""
+    rod = model_spec.geom("rod")
+    rod.fromto = [0.0, 0.0, 0.0, 0.0, 0.0, length_m]
+    rod.pos, rod.quat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
     model_spec.geom("bob").pos = [0.0, 0.0, length_m]
 
 
