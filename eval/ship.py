@@ -24,6 +24,7 @@ from agents import DDPG
 from agents.config import DDPGConfig
 from eval.reference import REFERENCE_CONTROLLERS
 from eval.rollout import rollout
+from twin import recipes
 from twin.actors import AGENTS_SUBDIR, POLICIES_DIR
 from twin.cli import InputError, user_errors_reported
 from twin.files import write_text_atomically, written_atomically
@@ -46,27 +47,32 @@ RUN_FILES = ("config.json", "actor.safetensors", "agent.safetensors")
 
 
 def train_command(config: dict) -> str:
-    """The twin.train command line that reproduces a run's config.json: the fields that
-    differ from the ``report`` recipe's (DDPGConfig's and TrainConfig's defaults)."""
-    words = [
-        "python",
-        "-m",
-        "twin.train",
-        "--config",
-        "report",
-        "--model",
-        config["train"]["model"],
-    ]
+    """The twin.train command line that reproduces a run's config.json: the named recipe
+    (twin.recipes.NAMED) that sets most of its fields, and the fields that differ from it."""
+    recipe = max(
+        (name for name in recipes.NAMED if _follows(config, recipes.NAMED[name])),
+        key=lambda name: sum(len(values) for values in recipes.NAMED[name].values()),
+    )
+    words = ["python", "-m", "twin.train", "--config", recipe, "--model", config["train"]["model"]]
     words += ["--seed", str(config["train"]["seed"])]
-    defaults = dataclasses.asdict(TrainConfig())
+    train_defaults = dataclasses.asdict(TrainConfig()) | recipes.NAMED[recipe]["train"]
     for field, option in _OPTIONS.items():
-        if field not in ("model", "seed") and config["train"][field] != defaults[field]:
+        if field not in ("model", "seed") and config["train"][field] != train_defaults[field]:
             words += [option, str(config["train"][field])]
-    agent_defaults = json.loads(DDPGConfig().to_json())
+    agent_defaults = json.loads(DDPGConfig().to_json()) | recipes.NAMED[recipe]["agent"]
     for field, value in sorted(config["agent"].items()):
         if field not in ("total_steps", "seed", "dt_s") and value != agent_defaults[field]:
             words += ["--agent", f"{field}={json.dumps(value)}"]
     return " ".join(words)
+
+
+def _follows(config: dict, recipe: recipes.Recipe) -> bool:
+    """Whether the run of ``config`` has every value ``recipe`` sets."""
+    return all(
+        config[section][field] == value
+        for section, values in recipe.items()
+        for field, value in values.items()
+    )
 
 
 def run_config(run: Path) -> dict:

@@ -29,6 +29,26 @@ def test_a_report_recipe_run_is_the_plain_command_with_that_recipe():
     assert train_command(config) == expected
 
 
+def test_a_run_of_a_named_recipe_is_named_by_it_and_parses_back():
+    train_config = train.TrainConfig(seed=3, randomize="default")
+    agent_config = DDPGConfig(seed=3, gamma=0.98, n_step=2)
+    command = train_command(config_json(train_config, agent_config))
+    assert command == (
+        "python -m twin.train --config robust --model long_rod --seed 3 --agent n_step=2"
+    )
+    parser = train.build_parser()
+    args = train.parse_args(parser, shlex.split(command)[3:])
+    _, config, agent, _ = train.new_run(parser, args)
+    assert config == dataclasses.replace(train_config, model="long_rod")
+    assert (agent.gamma, agent.n_step) == (0.98, 2)
+    # Not all of the robust recipe: the report's, and what differs from it.
+    other = train_command(config_json(train_config, DDPGConfig(seed=3)))
+    assert (
+        other
+        == "python -m twin.train --config report --model long_rod --seed 3 --randomize default"
+    )
+
+
 def test_command_parses_back_to_the_same_config():
     train_config = train.TrainConfig(model="short_rod", seed=2, minutes=12.5)
     train_config = dataclasses.replace(train_config, bring_down_after_upright_s=0.0)

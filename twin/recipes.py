@@ -37,12 +37,13 @@ Recipe = dict[str, dict[str, object]]
 #: Recipes by name. ``report``: the report's Tab. symbollist as DDPGConfig and TrainConfig hold
 #: it (30 simulated minutes, one update per control step), with the twin's two departures that
 #: are their defaults (agents/README.md). ``robust``: the report's, with the rig redrawn from
-#: the default uncertainty box at every restart (domain randomisation, twin.boxes): the
-#: recipe of the shipped policies, which hold on rigs that are not the model (README,
-#: "Robustness").
+#: the default uncertainty box at every restart (domain randomisation, twin.boxes) and
+#: γ = 0.98 (the agent's and the reward's): the recipe of the shipped long-rod policy, which
+#: holds on rigs that are not the model. γ = 0.95's horizon (0.4 s) does not see a swing-up
+#: through; with 0.98 (1 s) the randomised agents swing up faster (README, "Robustness").
 NAMED: dict[str, Recipe] = {
     "report": {"train": {}, "agent": {}},
-    "robust": {"train": {"randomize": "default"}, "agent": {}},
+    "robust": {"train": {"randomize": "default"}, "agent": {"gamma": 0.98}},
 }
 #: The recipe of a run that names none.
 DEFAULT = "report"
