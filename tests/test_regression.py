@@ -16,9 +16,11 @@ from twin.actors import POLICIES_DIR
 
 TRIAL_S = 20.0
 SWING_UP_BOUND_S = {
-    "long_rod": 3.0,  # measured 2.74 s
+    "long_rod": 3.1,  # measured 2.82 s
     "short_rod": 2.0,  # measured 1.74 s
 }
+#: The recipe each shipped policy was trained with (its card's command).
+RECIPES = {"long_rod": "robust", "short_rod": "report"}
 
 
 @pytest.mark.parametrize("name", sorted(SWING_UP_BOUND_S))
@@ -33,7 +35,7 @@ def test_shipped_policy_swings_up_and_holds(name):
 def test_shipped_policy_card_names_its_command_and_metrics(name):
     card = json.loads((POLICIES_DIR / f"{name}.json").read_text())
     assert card["command"].startswith(
-        f"python -m twin.train --config report --model {name} --seed "
+        f"python -m twin.train --config {RECIPES[name]} --model {name} --seed "
     )
     assert card["metrics"]["held"]
     assert (POLICIES_DIR / f"{name}.safetensors").stat().st_size < 100_000
