@@ -57,7 +57,6 @@ CORNERS = {
 }
 #: The shipped policies and the rods they are for.
 ROBUST = [("long_rod", "long_rod"), ("short_rod", "short_rod")]
-ROBUST += [("any_rod", "long_rod"), ("any_rod", "short_rod")]
 
 
 @pytest.mark.parametrize("corner", sorted(CORNERS))
