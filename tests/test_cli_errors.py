@@ -70,7 +70,8 @@ def not_a_run(tmp: Path) -> None:
     (tmp / "half" / "metrics.jsonl").write_text("")
     (tmp / "foreign").mkdir()
     (tmp / "foreign" / "config.json").write_text('{"name": "something else"}')
-    (tmp / "foreign" / "actor.safetensors").write_bytes(b"")
+    for name in ("actor", "agent"):
+        (tmp / "foreign" / f"{name}.safetensors").write_bytes(b"")
 
 
 def recipe_file(text: str) -> Callable[[Path], None]:
