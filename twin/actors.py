@@ -27,11 +27,18 @@ def shipped_policies() -> list[str]:
     return sorted(p.stem for p in POLICIES_DIR.glob("*.safetensors"))
 
 
+def is_name(policy: str | Path) -> bool:
+    """Whether ``policy`` names a shipped policy rather than giving a path: no folder, and not
+    a ``.safetensors`` file."""
+    path = Path(policy)
+    return path.suffix != ".safetensors" and path.parent == Path(".")
+
+
 def actor_file(policy: str | Path, *, also_allowed: str = "") -> Path:
     """The ``.safetensors`` file of an actor given by path or by a shipped actor's name; an
     unknown name is an error listing the shipped actors (and ``also_allowed``)."""
     path = Path(policy)
-    if path.suffix == ".safetensors" or path.parent != Path("."):
+    if not is_name(policy):
         if not path.is_file():
             raise FileNotFoundError(f"policy file {str(policy)!r} does not exist")
         return path
@@ -48,7 +55,7 @@ def actor_or_run_file(source: str | Path) -> Path:
     agent where one was shipped, or ``actor_file``."""
     path = Path(source)
     shipped_agent = SHIPPED_AGENTS_DIR / f"{source}.safetensors"
-    if path.parent == Path(".") and path.suffix != ".safetensors" and shipped_agent.is_file():
+    if is_name(source) and shipped_agent.is_file():
         return shipped_agent
     if path.is_dir():
         agent = path / "agent.safetensors"
