@@ -20,7 +20,7 @@ import re
 import shutil
 from pathlib import Path
 
-from agents import DDPG
+from agents import checkpoint
 from agents.config import DDPGConfig
 from eval.reference import REFERENCE_CONTROLLERS
 from eval.rollout import rollout
@@ -118,7 +118,7 @@ def ship(run: Path, name: str, seconds: float = 20.0, also_on: tuple[str, ...] =
     also = {
         model: rollout(run / "actor.safetensors", model, seconds=seconds)[1] for model in also_on
     }
-    DDPG.load(run / "agent.safetensors")  # and an agent that does not load is not either
+    checkpoint.read(run / "agent.safetensors", (checkpoint.AGENT,))  # nor an agent that does not
     agents_dir = POLICIES_DIR / AGENTS_SUBDIR
     agents_dir.mkdir(parents=True, exist_ok=True)
     for source, target in (
