@@ -218,8 +218,11 @@ WIDE = Box(
     ),
 )
 
-#: The rod lengths of the two positions of the weight, each with the default box's ±5 % [m].
-ANY_ROD_LENGTH_M = (0.95 * 0.135, 1.05 * 0.29)
+#: The rods' lengths at the two positions of the weight (models/short_rod.xml, long_rod.xml) [m].
+ROD_POSITIONS_M = (0.135, 0.29)
+_DEFAULT_ROD = next(r for r in DEFAULT.ranges if r.parameter == "rod_length_m")
+#: From the short rod's default box to the long rod's [m].
+ANY_ROD_LENGTH_M = (_DEFAULT_ROD.low * ROD_POSITIONS_M[0], _DEFAULT_ROD.high * ROD_POSITIONS_M[1])
 
 ANY_ROD = Box(
     "any_rod",
@@ -231,7 +234,7 @@ ANY_ROD = Box(
             why="one policy for the weight anywhere on the rod: from the short rod's default box "
             "(0.135 m - 5 %) to the long rod's (0.29 m + 5 %)",
         ),
-        *DEFAULT.ranges[1:],
+        *(r for r in DEFAULT.ranges if r is not _DEFAULT_ROD),
     ),
 )
 
