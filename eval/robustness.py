@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 import twin
 from eval.metrics import trial_metrics
-from eval.policies import make_policy
+from eval.policies import control_for, make_policy
 from twin import boxes, models
 from twin.cli import positive, user_errors_reported
 from twin.figures import save_figure
@@ -55,9 +55,13 @@ def draw_rigs(box: boxes.Box, model: str | Path, rigs: int, seed: int) -> list[d
 
 def rig_trial(policy: str, model: str, values: dict[str, float], seconds: float) -> dict:
     """The metrics of one noise-free trial of ``policy`` (made for the nominal ``model``) on
-    the rig ``values`` (box values)."""
+    the rig ``values`` (box values); a policy that takes the stated rod length is told the
+    nominal ``model``'s, as a user would state the weight's position."""
     env = twin.make_env(
-        model, time_limit_s=float("inf"), model_params=boxes.variant_params(model, values)
+        model,
+        config=control_for(policy),
+        time_limit_s=float("inf"),
+        model_params=boxes.variant_params(model, values),
     )
     return trial_metrics(run_trial(env, make_policy(policy, model), seconds))
 

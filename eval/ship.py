@@ -27,6 +27,7 @@ from eval.rollout import rollout
 from twin import recipes
 from twin.actors import AGENTS_SUBDIR, POLICIES_DIR
 from twin.cli import InputError, user_errors_reported
+from twin.config import ControlConfig
 from twin.files import write_text_atomically, written_atomically
 from twin.train import TrainConfig
 
@@ -61,8 +62,12 @@ def train_command(config: dict) -> str:
             words += [option, str(config["train"][field])]
     agent_defaults = json.loads(DDPGConfig().to_json()) | recipes.NAMED[recipe]["agent"]
     for field, value in sorted(config["agent"].items()):
-        if field not in ("total_steps", "seed", "dt_s") and value != agent_defaults[field]:
+        if field not in recipes.AGENT_SET_BY and value != agent_defaults[field]:
             words += ["--agent", f"{field}={json.dumps(value)}"]
+    control_defaults = dataclasses.asdict(ControlConfig())
+    for field, value in sorted(config.get("control", {}).items()):
+        if field != "gamma" and value != control_defaults[field]:  # γ follows the agent's
+            words += ["--control", f"{field}={value}"]
     return " ".join(words)
 
 

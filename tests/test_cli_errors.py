@@ -98,8 +98,28 @@ TRAINING_CASES = [
     (
         "twin.train",
         ["--init-from", "{tmp}/five_inputs.safetensors", "--out", "{tmp}/run"],
-        "the actor takes 5 inputs; the twin's observation (eq. obs_design) has 8 features",
+        "the actor takes 5 inputs; the twin's observations have 8 (report), 9 (rod)",
         actors,
+    ),
+    (
+        "twin.train",
+        ["--control", "observation=rod", "--init-from", "long_rod", "--out", "{tmp}/run"],
+        "long_rod.safetensors: the actor takes 8 inputs, the 'rod' observation has 9 features",
+    ),
+    (
+        "twin.train",
+        ["--control", "observation=stereo", "--out", "{tmp}/run"],
+        "unknown observation 'stereo'; known: report, rod",
+    ),
+    (
+        "twin.train",
+        ["--agent", "obs_dim=9", "--out", "{tmp}/run"],
+        "obs_dim is set by --control observation",
+    ),
+    (
+        "twin.train",
+        ["--control", "observation=rod", "--link", "can", "--out", "{tmp}/run"],
+        "--link can carries the report's observation only, not 'rod'",
     ),
     ("twin.train", ["--randomize", "narrow", "--out", "{tmp}/run"], "unknown box 'narrow'"),
     ("twin.train", ["--config", "{tmp}/gone.json", "--out", "{tmp}/run"], "gone.json"),
@@ -260,7 +280,7 @@ EVALUATION_CASES = [
     (
         "eval.rollout",
         [*ROLLOUT, "--policy", "{tmp}/five_inputs.safetensors"],
-        "the actor takes 5 inputs; the twin's observation (eq. obs_design) has 8 features",
+        "the actor takes 5 inputs; the twin's observations have 8 (report), 9 (rod)",
         actors,
     ),
     ("eval.ship", ["{tmp}/half", "--name", "x"], "not a finished twin.train run", not_a_run),

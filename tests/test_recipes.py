@@ -95,7 +95,7 @@ def test_a_recipe_is_written_whole_with_only_its_sections_that_set_fields(tmp_pa
         ("[1]", "a recipe is a JSON object with sections train, agent"),
         ('{"control": {}}', "unknown section 'control'; allowed: train, agent"),
         ('{"agent": 3}', "section 'agent' must be an object of fields"),
-        ('{"agent": {"tau": 1}}', "agent: unknown DDPGConfig field 'tau'; allowed: obs_dim"),
+        ('{"agent": {"tau": 1}}', "agent: unknown DDPGConfig field 'tau'; allowed: action_dim"),
         ('{"agent": {"seed": 1}}', "agent: DDPGConfig.seed is set by --seed, not by"),
         ('{"agent": {"batch_size": 6.5}}', "agent: DDPGConfig.batch_size must be int, got 6.5"),
         ('{"train": {"minutes": "x"}}', "train: TrainConfig.minutes must be float, got 'x'"),

@@ -15,11 +15,11 @@ from twin import actors, train
 from twin.config import ControlConfig
 
 
-def config_json(train_config, agent_config):
+def config_json(train_config, agent_config, control=ControlConfig()):
     return {
         "train": dataclasses.asdict(train_config),
         "agent": json.loads(agent_config.to_json()),
-        "control": dataclasses.asdict(ControlConfig()),
+        "control": dataclasses.asdict(control),
     }
 
 
@@ -60,6 +60,24 @@ def test_command_parses_back_to_the_same_config():
     assert args.config == "report" and args.recipe_agent == {}
     assert (args.model, args.seed, args.minutes, args.bring_down_after) == ("short_rod", 2, 12.5, 0)
     assert dict(args.agent) == {"actor_output_bound": None, "huber_critic_loss": True}
+
+
+def test_the_control_frameworks_changes_are_in_the_command_and_parse_back():
+    """E.g. the any_rod policy's: the rod observation (its agent's obs_dim follows) and the
+    agent's γ, which the control framework takes."""
+    train_config = train.TrainConfig(seed=1, randomize="any_rod")
+    control = ControlConfig(observation="rod", safeguards=False, gamma=0.98)
+    agent_config = DDPGConfig(seed=1, gamma=0.98, obs_dim=9)
+    command = train_command(config_json(train_config, agent_config, control))
+    assert command == (
+        "python -m twin.train --config report --model long_rod --seed 1 --randomize any_rod "
+        "--agent gamma=0.98 --control observation=rod --control safeguards=False"
+    )
+    parser = train.build_parser()
+    args = train.parse_args(parser, shlex.split(command)[3:])
+    parsed_control, parsed_train, parsed_agent, _ = train.new_run(parser, args)
+    assert parsed_control == control and parsed_train == train_config
+    assert parsed_agent.obs_dim == 9
 
 
 def test_an_actor_that_does_not_load_is_not_shipped(tmp_path, monkeypatch):

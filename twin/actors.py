@@ -11,16 +11,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from agents.config import DDPGConfig
 from twin.cli import InputError
+from twin.config import OBSERVATIONS
 from twin.models import MODELS_DIR
 
 POLICIES_DIR = MODELS_DIR / "policies"
 #: Where in POLICIES_DIR the shipped policies' agents (actor and critic) lie.
 AGENTS_SUBDIR = "agents"
 SHIPPED_AGENTS_DIR = POLICIES_DIR / AGENTS_SUBDIR
-#: The width of the twin's observation (eq. obs_design), the input an actor must take.
-OBS_DIM = DDPGConfig().obs_dim
 
 
 def shipped_policies() -> list[str]:
@@ -65,11 +63,23 @@ def actor_or_run_file(source: str | Path) -> Path:
     return actor_file(source, also_allowed="; a run folder")
 
 
-def check_fits_the_twin(path: Path, obs_dim: int) -> None:
-    """An actor for the twin takes its observation's features; a checkpoint of another shape is
-    the user's mistake, not a failure in the first step."""
-    if obs_dim != OBS_DIM:
+def observation_taken_by(path: Path, obs_dim: int) -> str:
+    """The twin's observation (``ControlConfig.observation``) an actor with ``obs_dim`` inputs
+    takes; a checkpoint of another shape is the user's mistake, not a failure in the first
+    step."""
+    for name, width in OBSERVATIONS.items():
+        if width == obs_dim:
+            return name
+    raise InputError(
+        f"{path}: the actor takes {obs_dim} inputs; the twin's observations have "
+        + ", ".join(f"{width} ({name})" for name, width in OBSERVATIONS.items())
+    )
+
+
+def check_fits_the_twin(path: Path, obs_dim: int, observation: str = "report") -> None:
+    """An actor with ``obs_dim`` inputs takes the twin's ``observation``, or the user erred."""
+    if observation_taken_by(path, obs_dim) != observation:
         raise InputError(
-            f"{path}: the actor takes {obs_dim} inputs; the twin's observation (eq. obs_design) "
-            f"has {OBS_DIM} features"
+            f"{path}: the actor takes {obs_dim} inputs, the {observation!r} observation has "
+            f"{OBSERVATIONS[observation]} features"
         )

@@ -218,11 +218,12 @@ WIDE = Box(
     ),
 )
 
-#: The rods' lengths at the two positions of the weight (models/short_rod.xml, long_rod.xml) [m].
-ROD_POSITIONS_M = (0.135, 0.29)
 _DEFAULT_ROD = next(r for r in DEFAULT.ranges if r.parameter == "rod_length_m")
 #: From the short rod's default box to the long rod's [m].
-ANY_ROD_LENGTH_M = (_DEFAULT_ROD.low * ROD_POSITIONS_M[0], _DEFAULT_ROD.high * ROD_POSITIONS_M[1])
+ANY_ROD_LENGTH_M = (
+    _DEFAULT_ROD.low * models.ROD_POSITIONS_M[0],
+    _DEFAULT_ROD.high * models.ROD_POSITIONS_M[1],
+)
 
 ANY_ROD = Box(
     "any_rod",

@@ -11,6 +11,11 @@ from dataclasses import dataclass, fields
 
 from twin.reward import REWARDS
 
+#: What an agent can see, by name, and its width: ``report`` is the report's 8-vector
+#: o_k (eq. obs_design); ``rod`` is o_k and the rod length the user states for the weight's
+#: position (twin.task), so that one policy can serve both positions.
+OBSERVATIONS = {"report": 8, "rod": 9}
+
 
 @dataclass(frozen=True)
 class ControlConfig:
@@ -38,6 +43,8 @@ class ControlConfig:
     guard_penalty: float = 0.5
     # σ_x, the length scale of the "tracking" rewards' position term (twin.reward) [m].
     tracking_scale_m: float = 0.02
+    # Not in the report: what the agent sees, by name (OBSERVATIONS); "report" is eq. obs_design.
+    observation: str = "report"
     # Not in the report: False disables both safeguards (the hard limit |x| > x_max stays),
     # to see whether a controller needs them.
     safeguards: bool = True
@@ -47,11 +54,15 @@ class ControlConfig:
             raise ValueError(
                 f"unknown reward {self.reward!r}; known: {', '.join(REWARDS)} (twin.reward)"
             )
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(
+                f"unknown observation {self.observation!r}; known: {', '.join(OBSERVATIONS)}"
+            )
         if not isinstance(self.safeguards, bool):
             raise ValueError(f"ControlConfig.safeguards must be a bool, got {self.safeguards!r}")
         for field in fields(self):
             value = getattr(self, field.name)
-            if field.name in ("reward", "safeguards"):
+            if field.name in ("reward", "observation", "safeguards"):
                 continue
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ValueError(
@@ -69,6 +80,11 @@ class ControlConfig:
             )
         if not self.gamma < 1:
             raise ValueError("ControlConfig.gamma must lie in [0, 1)")
+
+    @property
+    def obs_dim(self) -> int:
+        """dim(o), the width of what the agent sees."""
+        return OBSERVATIONS[self.observation]
 
     @property
     def dt_s(self) -> float:

@@ -29,16 +29,25 @@ def make_env(
     x_ref_m: float | XRefSchedule = 0.0,
     randomize_initial_state: bool = False,
     model_params: dict[str, float] | None = None,
+    stated_rod_length_m: float | None = None,
 ) -> control.Environment:
     """The swing-up environment at the control step T_s = 1/f_s (20 ms).
 
     ``time_limit_s=float("inf")`` gives the continuing mode of training on the rig: the episode
     ends only at the hard shutdown |x| > x_max. ``x_ref_m`` is a constant or a schedule of
-    steps (twin.x_ref).
+    steps (twin.x_ref). With the ``rod`` observation the task states ``stated_rod_length_m``,
+    by default ``model``'s own: the length a user states for the weight's position, whatever
+    ``model_params`` make of the rig.
     """
     physics = make_physics(model, **(model_params or {}))
+    if config.observation == "rod" and stated_rod_length_m is None:
+        stated_rod_length_m = models.rod_length_m(models.load(model))
     task = SwingUp(
-        config, x_ref_m=x_ref_m, randomize_initial_state=randomize_initial_state, random=seed
+        config,
+        x_ref_m=x_ref_m,
+        randomize_initial_state=randomize_initial_state,
+        stated_rod_length_m=stated_rod_length_m,
+        random=seed,
     )
     try:
         return control.Environment(

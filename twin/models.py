@@ -19,6 +19,8 @@ MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 #: The model's custom numeric holding the θ encoder's offset [rad]: the encoder reads
 #: θ_true + offset. Not a physical property MuJoCo knows; the task's encoders apply it.
 THETA_OFFSET_NUMERIC = "theta_offset_rad"
+#: The rod's length at the two positions of the weight (models/short_rod.xml, long_rod.xml) [m].
+ROD_POSITIONS_M = (0.135, 0.29)
 #: Files in ``models/`` that are parts of a model, not models.
 _INCLUDED_FILES = {"co3620_rig"}
 #: Names every rig model must define: the task, the estimators, the parameters of ``spec``, the
@@ -119,6 +121,11 @@ def write_variant(model: str | Path, params: dict[str, float], out: Path, note: 
 def load(model: str | Path) -> mujoco.MjModel:
     """The compiled model, by name or path."""
     return variant(model)
+
+
+def rod_length_m(model: mujoco.MjModel) -> float:
+    """l, the hinge-to-bob length of a compiled model (the bob sits at the rod's end)."""
+    return float(model.geom("bob").pos[2])
 
 
 def theta_offset_rad(model: mujoco.MjModel) -> float:

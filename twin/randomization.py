@@ -5,6 +5,8 @@ the DSP emulator's): each ``reset`` (the run's start, a bring-down, a hard-limit
 a rig from an uncertainty box (``twin.boxes``), seeded, and puts the twin on it, a fresh
 physics of that variant under the same task, the task's RNG carried on: still one continuous
 run. Every draw is kept with the number of twin steps before it, for the run's records.
+With the ``rod`` observation the twin states each drawn rig's rod length as it is: a user
+who moved the weight states where it is (evaluations state the nominal model's instead).
 """
 
 from __future__ import annotations
@@ -96,4 +98,5 @@ class RandomizedTwin:
             config=self.control,
             time_limit_s=float("inf"),
             model_params=boxes.variant_params(self.model, values),
+            stated_rod_length_m=values.get("rod_length_m"),
         )

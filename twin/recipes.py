@@ -30,6 +30,7 @@ AGENT_SET_BY = {
     "total_steps": "--minutes",
     "seed": "--seed",
     "dt_s": "the control period (ControlConfig.dt_s)",
+    "obs_dim": "--control observation (ControlConfig.obs_dim)",
 }
 SET_BY = {"agent": AGENT_SET_BY}
 Recipe = dict[str, dict[str, object]]

@@ -17,6 +17,10 @@ Choices the report leaves open:
 - x_ref is a constant (``x_ref_m``, an attribute replay and the CAN learner set from
   recorded frames) or a schedule (twin.x_ref.XRefSchedule), which sets x_ref_k at every step
   from the episode's time k T_s.
+- The ``rod`` observation (``ControlConfig.observation``) adds the rod length l_stated the user
+  states for the weight's position, (l_stated − l̄)/Δl with l̄ ± Δl the two positions
+  (twin.models.ROD_POSITIONS_M): −1 short, +1 long. It is a setting of the DSP, not a
+  measurement; the rig's true length may differ from it (a box's ±5 %).
 - Reaching |x| > x_max is the rig's hard shutdown: the episode ends as a truncation
   (discount 1), not a terminal state. A terminal value of 0 would exceed the value of hanging
   (region B, about -0.5 to -1), which would reward crashing into the limit.
@@ -35,11 +39,16 @@ from dm_env import specs
 from twin.cli import InputError
 from twin.config import ControlConfig
 from twin.estimators import PLL, PhaseDetectorPLL
+from twin.models import ROD_POSITIONS_M
 from twin.physics import RigPhysics
 from twin.reward import Region, StepInputs, step_reward
 from twin.safeguard import Safeguard, Safeguards
 from twin.sensors import Encoders
 from twin.x_ref import XRefSchedule
+
+#: The centre and half-span of the two rod positions: the ``rod`` feature's scale [m].
+_ROD_CENTRE_M = (ROD_POSITIONS_M[0] + ROD_POSITIONS_M[1]) / 2
+_ROD_HALF_SPAN_M = (ROD_POSITIONS_M[1] - ROD_POSITIONS_M[0]) / 2
 
 #: The task's state between steps (attribute paths), as ``get_state`` returns it.
 _STATE = (
@@ -71,6 +80,7 @@ class SwingUp(base.Task):
         *,
         x_ref_m: float | XRefSchedule = 0.0,
         randomize_initial_state: bool = False,
+        stated_rod_length_m: float | None = None,
         random=None,
     ):
         schedule = x_ref_m if isinstance(x_ref_m, XRefSchedule) else None
@@ -79,8 +89,11 @@ class SwingUp(base.Task):
                 raise InputError(
                     f"x_ref_m must lie within ±x_safe = ±{config.x_safe_m} m, got {value}"
                 )
+        if config.observation == "rod" and stated_rod_length_m is None:
+            raise ValueError("the rod observation needs the stated rod length")
         super().__init__(random=random)
         self.config = config
+        self.stated_rod_length_m = stated_rod_length_m
         self.x_ref_schedule = schedule
         self.x_ref_m = schedule(0.0) if schedule else float(x_ref_m)
         self.randomize_initial_state = randomize_initial_state
@@ -147,20 +160,24 @@ class SwingUp(base.Task):
             self.x_ref_m = self.x_ref_schedule(k * self.config.dt_s + 1e-9)
 
     def features(self) -> np.ndarray:
-        """The report's observation o_k (eq. obs_design), ω_max = ω_safe+."""
+        """The report's observation o_k (eq. obs_design), ω_max = ω_safe+; with the ``rod``
+        observation the stated rod length after it."""
         c = self.config
-        return np.array(
-            [
-                self.x_measured_m / c.x_max_m,
-                self.v_pll.speed / c.v_max_m_s,
-                math.cos(self.theta_measured_rad),
-                math.sin(self.theta_measured_rad),
-                self.omega_pll.speed / c.omega_safe_plus_rad_s,
-                self.v_star_applied_m_s / c.v_max_m_s,
-                self.x_ref_m / c.x_max_m,
-                (self.x_ref_m - self.x_measured_m) / (2 * c.x_max_m),
-            ]
-        )
+        report = [
+            self.x_measured_m / c.x_max_m,
+            self.v_pll.speed / c.v_max_m_s,
+            math.cos(self.theta_measured_rad),
+            math.sin(self.theta_measured_rad),
+            self.omega_pll.speed / c.omega_safe_plus_rad_s,
+            self.v_star_applied_m_s / c.v_max_m_s,
+            self.x_ref_m / c.x_max_m,
+            (self.x_ref_m - self.x_measured_m) / (2 * c.x_max_m),
+        ]
+        if c.observation == "rod":
+            return np.array(
+                [*report, (self.stated_rod_length_m - _ROD_CENTRE_M) / _ROD_HALF_SPAN_M]
+            )
+        return np.array(report)
 
     def get_observation(self, physics: RigPhysics) -> collections.OrderedDict:
         """``features`` is what an agent sees; the rest is for logging and evaluation."""

@@ -254,16 +254,22 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
         start = actor_or_run_file(args.init_from)
         config = dataclasses.replace(config, init_from=str(start))
         prior_checkpoint = checkpoint.read(start, START_KINDS)
-        check_fits_the_twin(start, prior_checkpoint.config.obs_dim)
+        check_fits_the_twin(start, prior_checkpoint.config.obs_dim, control.observation)
         prior = fine_tuning_defaults(prior_checkpoint, args.recipe_agent, control.dt_s)
     agent = DDPGConfig(
         **args.recipe_agent | prior | dict(args.agent),
+        obs_dim=control.obs_dim,
         total_steps=config.steps(control.dt_s),
         seed=config.seed,
         dt_s=control.dt_s,
     )
     if args.link != "can":
         return config, agent, None
+    if control.observation != "report":
+        raise InputError(
+            f"--link can carries the report's observation only, not {control.observation!r}: "
+            "the DSP's frames have no stated rod length (twin/can/README.md)"
+        )
     link = LinkConfig(
         dsp=DSPConfig(**dict(args.dsp)),
         ecd=ECDConfig(**dict(args.ecd)),

@@ -49,7 +49,7 @@ def nominal_values(model: str | Path) -> dict[str, float]:
         "hinge_friction_nm": float(compiled.dof_frictionloss[hinge]),
         "servo_time_constant_s": float(kv / kp),
         "servo_force_limit_n": float(compiled.actuator_forcerange[servo, 1]),
-        "rod_length_m": float(compiled.geom("bob").pos[2]),
+        "rod_length_m": models.rod_length_m(compiled),
         "theta_offset_rad": models.theta_offset_rad(compiled),
         "servo_delay_s": float(compiled.actuator_delay[servo]),
     }

@@ -1,0 +1,86 @@
+"""The ``rod`` observation: the report's eight features and the rod length a user states for
+the weight's position, so that one policy can serve both positions (twin.task)."""
+
+import numpy as np
+import pytest
+
+import twin
+from agents.config import DDPGConfig
+from agents.ddpg import DDPG
+from eval import robustness
+from eval.policies import control_for, make_policy
+from eval.rollout import rollout
+from twin import boxes, train
+from twin.config import ControlConfig
+from twin.randomization import RandomizedTwin
+
+ROD = ControlConfig(observation="rod")
+
+
+def stated_feature(length_m: float) -> float:
+    """The ninth feature for a stated length: −1 at the short rod's position, +1 at the long's."""
+    short_m, long_m = twin.models.ROD_POSITIONS_M
+    return (2 * length_m - short_m - long_m) / (long_m - short_m)
+
+
+def features(env) -> np.ndarray:
+    return env.reset().observation["features"]
+
+
+@pytest.mark.parametrize("model, expected", [("short_rod", -1.0), ("long_rod", 1.0)])
+def test_the_ninth_feature_states_the_models_rod_after_the_reports_eight(model, expected):
+    with_rod, report = features(twin.make_env(model, config=ROD)), features(twin.make_env(model))
+    assert report.shape == (8,) and with_rod.shape == (9,)
+    np.testing.assert_array_equal(with_rod[:8], report)
+    assert with_rod[8] == pytest.approx(expected, abs=1e-12)
+
+
+def test_a_rig_off_its_model_is_stated_as_the_model_unless_told_otherwise():
+    """A user states the weight's position, not the rig's true length; evaluations on drawn
+    rigs (eval.robustness) rely on this."""
+    off = {"rod_length_m": 0.14}
+    env = twin.make_env("short_rod", config=ROD, model_params=off)
+    assert twin.models.rod_length_m(env.physics.model.ptr) == pytest.approx(0.14)
+    assert features(env)[8] == pytest.approx(-1.0)
+    told = twin.make_env("short_rod", config=ROD, model_params=off, stated_rod_length_m=0.14)
+    assert features(told)[8] == pytest.approx(stated_feature(0.14))
+
+
+def test_randomised_training_states_each_drawn_rigs_rod_length():
+    env = RandomizedTwin("long_rod", boxes.box("any_rod"), seed=3, control=ROD)
+    stated = []
+    for _ in range(4):
+        step = env.reset()
+        drawn_m = env.draws[-1]["rod_length_m"]
+        assert twin.models.rod_length_m(env.physics.model.ptr) == pytest.approx(drawn_m)
+        assert step.observation["features"][8] == pytest.approx(stated_feature(drawn_m))
+        stated.append(step.observation["features"][8])
+    assert len(set(stated)) == 4
+
+
+def test_the_agent_takes_the_observations_width():
+    parser = train.build_parser()
+    args = train.parse_args(parser, ["--control", "observation=rod", "--minutes", "0.01"])
+    control, _, agent, _ = train.new_run(parser, args)
+    assert control.obs_dim == agent.obs_dim == 9
+    args = train.parse_args(parser, ["--minutes", "0.01"])
+    assert train.new_run(parser, args)[2].obs_dim == 8
+
+
+@pytest.fixture(scope="module")
+def rod_actor(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rod") / "actor.safetensors"
+    DDPG(DDPGConfig(obs_dim=9, seed=1)).save_actor(path)
+    return path
+
+
+def test_evaluations_give_an_actor_the_observation_its_width_takes(rod_actor):
+    assert control_for(rod_actor).observation == "rod"
+    assert control_for("long_rod").observation == "report"
+    assert control_for("energy_lqr", ROD).observation == "report"
+    actor = make_policy(rod_actor, "short_rod")
+    assert actor(features(twin.make_env("short_rod", config=ROD))).shape == (1,)
+    trial, metrics = rollout(rod_actor, "short_rod", seconds=0.5)
+    assert metrics["seconds"] == pytest.approx(0.5)
+    rig = boxes.draw(boxes.box("default"), "short_rod", np.random.default_rng(0))
+    assert "held" in robustness.rig_trial(str(rod_actor), "short_rod", rig, 0.5)
