@@ -1,5 +1,5 @@
 """Swing-up regression: the shipped actors still swing their rods up fast and hold them, on
-their rods and on rigs at the corners of the default uncertainty box.
+their rods and on rigs at the corners of the default uncertainty box; ``any_rod`` on both.
 
 Bounds are the measured swing-up times plus a small margin (MuJoCo 4.0.1; the metrics on record
 are in models/policies/<name>.json). The reference controller's bounds are in test_reference.
@@ -9,36 +9,64 @@ import json
 
 import pytest
 
+import twin
+from eval.metrics import trial_metrics
+from eval.policies import make_policy
 from eval.robustness import rig_trial
 from eval.rollout import rollout
 from twin import boxes
 from twin.actors import POLICIES_DIR
+from twin.config import ControlConfig
+from twin.trial import run_trial
 
 TRIAL_S = 20.0
+#: (policy, rod): the swing-up time bound [s].
 SWING_UP_BOUND_S = {
-    "long_rod": 3.1,  # measured 2.82 s
-    "short_rod": 2.0,  # measured 1.74 s
+    ("long_rod", "long_rod"): 3.1,  # measured 2.82 s
+    ("short_rod", "short_rod"): 2.0,  # measured 1.74 s
+    ("any_rod", "long_rod"): 4.6,  # measured 4.28 s
+    ("any_rod", "short_rod"): 3.0,  # measured 2.76 s
 }
-#: The recipe each shipped policy was trained with (its card's command).
-RECIPES = {"long_rod": "robust", "short_rod": "report"}
+#: The start of each shipped policy's card command: its recipe and the model it trained on.
+COMMANDS = {
+    "long_rod": "python -m twin.train --config robust --model long_rod --seed ",
+    "short_rod": "python -m twin.train --config report --model short_rod --seed ",
+    "any_rod": "python -m twin.train --config report --model long_rod --seed ",
+}
 
 
-@pytest.mark.parametrize("name", sorted(SWING_UP_BOUND_S))
-def test_shipped_policy_swings_up_and_holds(name):
-    _, metrics = rollout(name, name, seconds=TRIAL_S)
+@pytest.mark.parametrize(("policy", "model"), sorted(SWING_UP_BOUND_S))
+def test_shipped_policy_swings_up_and_holds(policy, model):
+    _, metrics = rollout(policy, model, seconds=TRIAL_S)
     assert metrics["held"], metrics
-    assert metrics["swing_up_time_s"] <= SWING_UP_BOUND_S[name]
+    assert metrics["swing_up_time_s"] <= SWING_UP_BOUND_S[policy, model]
     assert metrics["hard_limit_hits"] == 0
 
 
-@pytest.mark.parametrize("name", sorted(SWING_UP_BOUND_S))
+@pytest.mark.parametrize("name", sorted(COMMANDS))
 def test_shipped_policy_card_names_its_command_and_metrics(name):
     card = json.loads((POLICIES_DIR / f"{name}.json").read_text())
-    assert card["command"].startswith(
-        f"python -m twin.train --config {RECIPES[name]} --model {name} --seed "
-    )
+    assert card["command"].startswith(COMMANDS[name])
     assert card["metrics"]["held"]
+    assert all(metrics["held"] for metrics in card.get("metrics_also_on", {}).values())
     assert (POLICIES_DIR / f"{name}.safetensors").stat().st_size < 100_000
+
+
+def test_the_any_rod_card_names_the_rod_observation_and_both_rods():
+    card = json.loads((POLICIES_DIR / "any_rod.json").read_text())
+    assert "--randomize any_rod --control observation=rod" in card["command"]
+    assert set(card["metrics_also_on"]) == {"short_rod"}
+
+
+def test_any_rod_told_the_other_rod_does_not_hold():
+    """The stated rod length is what lets one policy serve both rods: stated wrong, it fails."""
+    env = twin.make_env(
+        "short_rod",
+        config=ControlConfig(observation="rod"),
+        time_limit_s=float("inf"),
+        stated_rod_length_m=twin.models.ROD_POSITIONS_M[1],
+    )
+    assert not trial_metrics(run_trial(env, make_policy("any_rod", "short_rod"), TRIAL_S))["held"]
 
 
 #: Rigs at corners of the default box (twin.boxes): the ends that make swinging up and holding
@@ -56,7 +84,7 @@ CORNERS = {
     "encoder zero off, late drive": dict(theta_offset_rad="high", servo_delay_s="high"),
 }
 #: The shipped policies and the rods they are for.
-ROBUST = [("long_rod", "long_rod"), ("short_rod", "short_rod")]
+ROBUST = sorted(SWING_UP_BOUND_S)
 
 
 @pytest.mark.parametrize("corner", sorted(CORNERS))
