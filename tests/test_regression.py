@@ -24,8 +24,8 @@ TRIAL_S = 20.0
 SWING_UP_BOUND_S = {
     ("long_rod", "long_rod"): 3.1,  # measured 2.82 s
     ("short_rod", "short_rod"): 2.0,  # measured 1.74 s
-    ("any_rod", "long_rod"): 4.6,  # measured 4.28 s
-    ("any_rod", "short_rod"): 3.0,  # measured 2.76 s
+    ("any_rod", "long_rod"): 3.9,  # measured 3.56 s
+    ("any_rod", "short_rod"): 2.8,  # measured 2.54 s
 }
 #: The start of each shipped policy's card command: its recipe and the model it trained on.
 COMMANDS = {
