@@ -14,28 +14,22 @@ from twin.trial import Policy
 
 def make_policy(policy: str | Path, model: str | Path) -> Policy:
     """A fresh policy for ``model``: a safetensors path, a shipped actor, or a reference name."""
+    return policy_and_control(policy, model)[0]
+
+
+def policy_and_control(
+    policy: str | Path, model: str | Path, control: ControlConfig = ControlConfig()
+) -> tuple[Policy, ControlConfig]:
+    """``make_policy`` and ``control`` with the observation the policy takes: an actor's by its
+    inputs' width, the report's for the reference controllers."""
     from eval.reference import REFERENCE_CONTROLLERS
 
     if str(policy) in REFERENCE_CONTROLLERS:
-        return REFERENCE_CONTROLLERS[str(policy)](model)
-    return _actor(policy)[0]
-
-
-def control_for(policy: str | Path, control: ControlConfig = ControlConfig()) -> ControlConfig:
-    """``control`` with the observation ``policy`` takes: an actor's by its inputs' width, the
-    report's for the reference controllers."""
-    from eval.reference import REFERENCE_CONTROLLERS
-
-    observation = "report" if str(policy) in REFERENCE_CONTROLLERS else _actor(policy)[1]
-    return dataclasses.replace(control, observation=observation)
-
-
-def _actor(policy: str | Path) -> tuple[Policy, str]:
-    """The actor of a file or shipped name and the observation it takes."""
-    from eval.reference import REFERENCE_CONTROLLERS
-
+        reference = REFERENCE_CONTROLLERS[str(policy)](model)
+        return reference, dataclasses.replace(control, observation="report")
     path = actor_file(
         policy, also_allowed=f"; reference controllers: {', '.join(REFERENCE_CONTROLLERS)}"
     )
     actor = load_actor(path)
-    return actor, observation_taken_by(path, actor.weights[0].shape[1])
+    observation = observation_taken_by(path, actor.weights[0].shape[1])
+    return actor, dataclasses.replace(control, observation=observation)

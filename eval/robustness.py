@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 import twin
 from eval.metrics import trial_metrics
-from eval.policies import control_for, make_policy
+from eval.policies import make_policy, policy_and_control
 from twin import boxes, models
 from twin.cli import positive, user_errors_reported
 from twin.figures import save_figure
@@ -57,13 +57,14 @@ def rig_trial(policy: str, model: str, values: dict[str, float], seconds: float)
     """The metrics of one noise-free trial of ``policy`` (made for the nominal ``model``) on
     the rig ``values`` (box values); a policy that takes the stated rod length is told the
     nominal ``model``'s, as a user would state the weight's position."""
+    actor, control = policy_and_control(policy, model)
     env = twin.make_env(
         model,
-        config=control_for(policy),
+        config=control,
         time_limit_s=float("inf"),
         model_params=boxes.variant_params(model, values),
     )
-    return trial_metrics(run_trial(env, make_policy(policy, model), seconds))
+    return trial_metrics(run_trial(env, actor, seconds))
 
 
 def evaluate(

@@ -24,7 +24,7 @@ from pathlib import Path
 import twin
 from eval.metrics import trial_metrics
 from eval.plots import plot_trial
-from eval.policies import control_for, make_policy
+from eval.policies import policy_and_control
 from twin import layout
 from twin.cli import positive, user_errors_reported
 from twin.config import ControlConfig
@@ -45,9 +45,9 @@ def rollout(
     """One noise-free trial of ``policy`` on ``model`` (x_ref a constant or a schedule; the
     control framework ``control``, e.g. without safeguards, with the observation ``policy``
     takes) and its metrics."""
-    control = control_for(policy, control)
+    actor, control = policy_and_control(policy, model, control)
     env = twin.make_env(model, config=control, time_limit_s=float("inf"), x_ref_m=x_ref_m)
-    trial = run_trial(env, make_policy(policy, model), seconds)
+    trial = run_trial(env, actor, seconds)
     return trial, trial_metrics(trial)
 
 

@@ -8,7 +8,7 @@ import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from eval import robustness
-from eval.policies import control_for, make_policy
+from eval.policies import make_policy, policy_and_control
 from eval.rollout import rollout
 from twin import boxes, train
 from twin.config import ControlConfig
@@ -75,9 +75,9 @@ def rod_actor(tmp_path_factory):
 
 
 def test_evaluations_give_an_actor_the_observation_its_width_takes(rod_actor):
-    assert control_for(rod_actor).observation == "rod"
-    assert control_for("long_rod").observation == "report"
-    assert control_for("energy_lqr", ROD).observation == "report"
+    assert policy_and_control(rod_actor, "short_rod")[1].observation == "rod"
+    assert policy_and_control("long_rod", "long_rod")[1].observation == "report"
+    assert policy_and_control("energy_lqr", "long_rod", ROD)[1].observation == "report"
     actor = make_policy(rod_actor, "short_rod")
     assert actor(features(twin.make_env("short_rod", config=ROD))).shape == (1,)
     trial, metrics = rollout(rod_actor, "short_rod", seconds=0.5)
