@@ -25,6 +25,7 @@ from twin.can.events import EventLog
 from twin.can.faults import Faults
 from twin.can.link import CanSource, Link, LinkConfig
 from twin.can.protocol import Format, Mode
+from twin.can.weights import image_params, weight_image
 from twin.config import ControlConfig
 from twin.trainer import TrainConfig
 
@@ -35,8 +36,8 @@ FAST = LinkConfig(
     dsp=DSPConfig(bring_down_after_upright_s=0.0),
     ecd=ECDConfig(weight_period_s=0.5),
 )
-#: float32 sets: the small actor's 289 chunks take three control periods (float16's 145, two).
-FLOAT32 = dataclasses.replace(FAST, ecd=dataclasses.replace(FAST.ecd, float16=False))
+#: float32 sets: the small actor's 289 chunks take three control periods (int8's 78, one).
+FLOAT32 = dataclasses.replace(FAST, ecd=dataclasses.replace(FAST.ecd, training_format="float32"))
 QUANTUM = 3e-4  # the step frames' resolution, in observation units
 
 
@@ -57,7 +58,7 @@ class Harness:
         start, learn = ecd.sender.start, ecd._learn
 
         def record_start(version, params, fmt, now_s):
-            self.sent[version] = params.astype(fmt.dtype).astype(np.float32)
+            self.sent[version] = image_params(weight_image(params, fmt), fmt)
             self.formats[version] = fmt
             start(version, params, fmt, now_s)
 
@@ -146,10 +147,10 @@ def test_the_learner_makes_the_agents_updates_per_step_for_each_transition(harne
     assert h.link.ecd.agent.update_count == 3 * (h.link.ecd.step - SMALL.batch_size + 1) > 0
 
 
-def test_training_sets_go_as_float16_and_the_final_one_as_float32(harness):
-    h = harness(config=LinkConfig(dsp=FAST.dsp))  # the default ECD: float16 every second
+def test_training_sets_go_as_int8_and_the_final_one_as_float32(harness):
+    h = harness(config=LinkConfig(dsp=FAST.dsp))  # the default ECD: int8 every half second
     h.run(3.0)
-    assert len(h.formats) >= 2 and set(h.formats.values()) == {Format.FLOAT16}
+    assert len(h.formats) >= 5 and set(h.formats.values()) == {Format.INT8}
     ecd = h.link.ecd
     ecd.finish()
     for _ in range(25):  # a float32 set takes 1.89 s
@@ -252,16 +253,17 @@ def test_a_dsp_restart_mid_transfer(harness):
 def test_transfer_times_and_idle_bus_load_of_the_full_actor(harness):
     durations = {}
     for fmt in Format:
-        ecd = ECDConfig(weight_period_s=100.0, float16=fmt is Format.FLOAT16)
+        ecd = ECDConfig(weight_period_s=100.0, training_format=fmt.name.lower())
         h = harness(config=LinkConfig(dsp=FAST.dsp, ecd=ecd), agent_config=DDPGConfig())
         h.run(4.0)
         ((_, begun_s, switched_s),) = h.link.dsp.accepted
         durations[fmt] = switched_s - begun_s
         idle = h.link.bus.stats.window_loads()[2:4]
-    # 11,862 chunks, 742 block checks, begin and commit, paced to 90 % of the bitrate
-    paced_s = (11_862 + 742 + 2) * frame_bits(8) / (0.9 * 1e6)
-    assert paced_s - 0.02 < durations[Format.FLOAT32] < paced_s + 0.04  # + the DSP's tick
-    assert durations[Format.FLOAT16] == pytest.approx(durations[Format.FLOAT32] / 2, rel=0.05)
+    # chunks, block checks, begin and commit, paced to 90 % of the bitrate
+    frames = {Format.FLOAT32: 11_862 + 742, Format.FLOAT16: 5_931 + 371, Format.INT8: 3_152 + 197}
+    for fmt, count in frames.items():
+        paced_s = (count + 2) * frame_bits(8) / (0.9 * 1e6)
+        assert paced_s - 0.02 < durations[fmt] < paced_s + 0.04, fmt  # + the DSP's tick
     expected = (50 * 5 * 135 + 10 * 135 + 10 * 95 + 5 * 95) / 1e6  # step frames, beats, mode
     assert idle == pytest.approx([expected] * 2, rel=1e-3)
 

@@ -18,7 +18,8 @@ from twin.can.link import TICK_SERIES
 SHORT = ["--model", "short_rod", "--seed", "2", "--minutes", "0.05", "--eval-every", "0.05"]
 SHORT += ["--eval-seconds", "1", "--no-progress", "--link", "can"]
 SHORT += ["--agent", "actor_hidden=[16,16]", "--agent", "critic_hidden=[32,32]"]
-SHORT += ["--ecd", "weight_period_s=2", "--dsp", "on_heartbeat_loss=stop"]
+SHORT += ["--ecd", "weight_period_s=2", "--ecd", "training_format=float16"]
+SHORT += ["--dsp", "on_heartbeat_loss=stop"]
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +37,7 @@ def test_a_can_run_writes_the_trainer_outputs_and_the_bus(run_dir):
     expected = (*names, "bus.blf", "bus.json", "checkpoints")
     assert sorted(p.name for p in run_dir.iterdir()) == sorted(expected)
     link = json.loads((run_dir / "config.json").read_text())["link"]
-    assert link["ecd"]["float16"] is True and link["ecd"]["weight_period_s"] == 2.0
+    assert link["ecd"]["training_format"] == "float16" and link["ecd"]["weight_period_s"] == 2.0
     assert link["dsp"]["on_heartbeat_loss"] == "stop" and link["dsp"]["noise_seed"] == 2
     (line,) = [json.loads(t) for t in (run_dir / "metrics.jsonl").read_text().splitlines()]
     bus = line["bus"]

@@ -7,13 +7,16 @@ import pytest
 from agents.config import DDPGConfig
 from agents.dense import param_count
 from twin.can import protocol
-from twin.can.protocol import BLOCK_CHUNKS, Format
+from twin.can.protocol import BLOCK_CHUNKS, INT8_GROUP, Format
 from twin.can.weights import (
     WeightReceiver,
     WeightSender,
     WeightSetError,
     block_count,
     chunk_count,
+    image_bytes,
+    image_params,
+    weight_image,
 )
 
 N_PARAMS = 100  # 400 bytes as float32: 67 chunks in 5 blocks (16, 16, 16, 16, 3)
@@ -66,22 +69,62 @@ def names(frames):
 @pytest.mark.parametrize("fmt", list(Format))
 def test_a_complete_set_arrives_exactly(params, fmt):
     _, frames = transfer(params, fmt)
-    chunks = chunk_count(N_PARAMS * (4 if fmt is Format.FLOAT32 else 2))
+    chunks = chunk_count(image_bytes(N_PARAMS, fmt))
     assert len(frames) == chunks + block_count(chunks) + 2
     sent = names(frames)
     assert sent[0] == "WeightsBegin" and sent[-1] == "WeightsCommit"
     assert sent[BLOCK_CHUNKS + 1] == "WeightsBlock" and sent[-2] == "WeightsBlock"
     accepted = deliver(frames, WeightReceiver(N_PARAMS))
-    expected = params if fmt is Format.FLOAT32 else params.astype(np.float16).astype(np.float32)
+    expected = {
+        Format.FLOAT32: params,
+        Format.FLOAT16: params.astype(np.float16).astype(np.float32),
+        Format.INT8: int8_reference(params),
+    }[fmt]
     assert accepted.version == 1 and accepted.params.dtype == np.float32
     np.testing.assert_array_equal(accepted.params, expected)
 
 
-def test_the_full_actor_is_11862_chunks_as_float32_and_5931_as_float16():
+def int8_reference(params):
+    """What an INT8 image holds, computed one parameter at a time: per group of 32, the
+    float16 scale d = max|p|/127 and each parameter d * round(p/d)."""
+    held = []
+    for start in range(0, len(params), INT8_GROUP):
+        group = [float(p) for p in params[start : start + INT8_GROUP]]
+        d = float(np.float16(max(abs(p) for p in group) / 127))
+        held += [d * max(-127, min(127, round(p / d))) if d else 0.0 for p in group]
+    return np.array(held, dtype=np.float32)
+
+
+@pytest.mark.parametrize("n", [1, INT8_GROUP - 1, INT8_GROUP, INT8_GROUP + 1, N_PARAMS])
+def test_an_int8_image_is_one_byte_per_parameter_and_a_scale_per_group(n):
+    params = np.random.default_rng(n).normal(scale=0.3, size=n).astype(np.float32)
+    params[0] = 0.0
+    image = weight_image(params, Format.INT8)
+    groups = -(-n // INT8_GROUP)
+    assert len(image) == image_bytes(n, Format.INT8) == n + 2 * groups
+    held = image_params(image, Format.INT8)
+    np.testing.assert_allclose(held, int8_reference(params), rtol=1e-6, atol=1e-9)
+    for start in range(0, n, INT8_GROUP):  # off by at most half a step: 0.4 % of the largest
+        group = slice(start, start + INT8_GROUP)
+        largest = np.abs(params[group]).max()
+        assert np.abs(held[group] - params[group]).max() <= largest / 254 * 1.001
+
+
+def test_an_all_zero_int8_group_is_held_as_zeros():
+    params = np.zeros(40, dtype=np.float32)
+    params[35] = 1.5
+    held = image_params(weight_image(params, Format.INT8), Format.INT8)
+    np.testing.assert_array_equal(np.delete(held, 35), 0.0)
+    assert held[35] == pytest.approx(1.5, rel=1 / 254)
+
+
+def test_the_full_actor_is_11862_chunks_as_float32_5931_as_float16_and_3152_as_int8():
     n = param_count(DDPGConfig().actor_sizes)
     assert n == 17_793
-    assert chunk_count(4 * n) == 11_862 and chunk_count(2 * n) == 5_931
-    assert block_count(11_862) == 742 and block_count(5_931) == 371
+    assert image_bytes(n, Format.INT8) == 17_793 + 2 * 557
+    sizes = [chunk_count(image_bytes(n, fmt)) for fmt in Format]
+    assert sizes == [11_862, 5_931, 3_152]
+    assert [block_count(c) for c in sizes] == [742, 371, 197]
 
 
 def test_a_lost_chunk_costs_only_itself_asked_for_at_its_blocks_check(params):
@@ -170,10 +213,12 @@ def test_a_set_of_the_wrong_size_is_rejected_with_a_clear_error(params):
     assert receiver.nacks(now_s=0.0) == []  # the same set again would fail again
 
 
-def test_non_finite_parameters_are_rejected(params):
-    params[7] = np.nan
+@pytest.mark.parametrize("fmt", list(Format))
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_parameters_are_rejected(params, fmt, bad):
+    params[7] = bad
     with pytest.raises(WeightSetError, match="non-finite"):
-        deliver(transfer(params)[1], WeightReceiver(N_PARAMS))
+        deliver(transfer(params, fmt)[1], WeightReceiver(N_PARAMS))
 
 
 def test_a_repeated_begin_keeps_the_chunks_already_in(params):

@@ -345,8 +345,9 @@ def test_bad_arguments_are_clear_errors(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("config", "text", "expected"),
     [
-        (ECDConfig, "float16=true", True),
-        (ECDConfig, "float16=False", False),
+        (ControlConfig, "safeguards=true", True),
+        (ControlConfig, "safeguards=False", False),
+        (ECDConfig, "training_format=float16", "float16"),
         (ECDConfig, "weight_period_s=1", 1.0),
         (ECDConfig, "window_steps=8", 8),
         (DSPConfig, "on_heartbeat_loss=stop", "stop"),
@@ -365,8 +366,13 @@ def test_an_override_is_parsed_to_its_fields_type(config, text, expected):
 @pytest.mark.parametrize(
     ("config", "text", "message"),
     [
-        (ECDConfig, "float16", "expected FIELD=VALUE, got 'float16'"),
-        (ECDConfig, "float16=1", "ECDConfig.float16 must be bool, got '1'"),
+        (ECDConfig, "training_format", "expected FIELD=VALUE, got 'training_format'"),
+        (ControlConfig, "safeguards=1", "ControlConfig.safeguards must be bool, got '1'"),
+        (
+            ECDConfig,
+            "training_format=int4",
+            "training_format must be Literal['float32', 'float16', 'int8'], got 'int4'",
+        ),
         (ECDConfig, "window_steps=1.5", "ECDConfig.window_steps must be int, got '1.5'"),
         (ECDConfig, "window_steps=true", "ECDConfig.window_steps must be int"),
         (ECDConfig, "weight_period_s=fast", "ECDConfig.weight_period_s must be float"),
@@ -393,7 +399,7 @@ def test_an_override_of_the_wrong_type_is_refused(config, text, message):
         (["--agent", "total_steps=5"], "DDPGConfig.total_steps is set by --minutes"),
         (["--agent", "seed=5"], "DDPGConfig.seed is set by --seed"),
         (["--agent", "dt_s=0.01"], "DDPGConfig.dt_s is set by the control period"),
-        (["--ecd", "float16=true"], "--ecd needs --link can"),
+        (["--ecd", "training_format=float16"], "--ecd needs --link can"),
         (["--dsp", "on_heartbeat_loss=stop"], "--dsp needs --link can"),
         (["--faults", "drop=0.01"], "--faults needs --link can"),
         (["--faults", "drop=2"], "Faults.drop is a probability"),
@@ -457,8 +463,13 @@ def test_a_can_run_whose_dsp_leaves_the_bus_stops_cleanly_and_resumes(
     )
     saved = re.search(r"Stopped at step (\d+) of 120, its state saved in (\S+): ", line)
     assert line.endswith(f"--resume {run_dir} continues")
-    checkpoint = Path(saved[2])
-    assert checkpoint == last_checkpoint(run_dir) == run_dir / "checkpoints" / "step-0000073"
+    checkpoint, stopped_step = Path(saved[2]), int(saved[1])
+    assert 50 < stopped_step < 100  # learnt until unplugged, then not for the stall timeout
+    assert (
+        checkpoint
+        == last_checkpoint(run_dir)
+        == run_dir / "checkpoints" / f"step-{stopped_step:07d}"
+    )
     assert load_state(checkpoint / "trainer.safetensors")["trainer"]["step"] == int(saved[1])
     assert (run_dir / "train.rrd").is_file() and (run_dir / "metrics.jsonl").is_file()
     assert bus_frames(run_dir / "bus-2.blf")  # the bus log up to the stop, complete

@@ -186,7 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--realtime", action="store_true", help="with --link can: pace to the wall clock (50 Hz)"
     )
     with_can = "; with --link can"
-    overrides.add_option(parser, "--ecd", ECDConfig, {}, "float16=true", with_can)
+    overrides.add_option(parser, "--ecd", ECDConfig, {}, "training_format=float16", with_can)
     overrides.add_option(parser, "--dsp", DSPConfig, DSP_SET_BY, "on_heartbeat_loss=stop", with_can)
     overrides.add_option(parser, "--faults", Faults, {}, "drop=0.01 (both nodes)", with_can)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -6,15 +6,16 @@ First the learner's headroom on one core: the DDPG updates per second it makes (
 a few timings of the run's agent configuration, from a filled memory) over those the recipe
 needs to keep up with the rig (``updates_per_step`` × f_s); below 1 a ``--realtime`` run
 falls behind the DSP's 50 Hz. Then the link: it runs the DSP emulator and the ECD (training
-as in ``--link can``) for the given simulated time in six settings: float16 sets every
+as in ``--link can``) for the given simulated time in seven settings: int8 sets every half
 second (the default: back to back), the same with 0.1 % and 1 % of the frames corrupted and
-with 5 % dropped (``--faults``), float32 sets every 2 s (back to back), and one float32 set
-only (the bus idle after it). Prints the bus load (overall, lowest and highest second), each
-transfer's duration (WeightsBegin at the DSP to the switch), the delivery delay of each set
-(the ECD starting it to the DSP switching to it), the blocks sent again, the longest
-queueing of a step frame, and the DSP's compute time per step (mean, 99th percentile, max)
-against the 20 ms budget, apart for steps during a transfer and without. The DSP's times
-and the headroom are wall times on this machine, including any time other processes took.
+with 5 % dropped (``--faults``), float16 sets every second and float32 ones every 2 s (each
+back to back), and one float32 set only (the bus idle after it). Prints the bus load
+(overall, lowest and highest second), each transfer's duration (WeightsBegin at the DSP to
+the switch), the delivery delay of each set (the ECD starting it to the DSP switching to
+it), the blocks sent again, the longest queueing of a step frame, and the DSP's compute time
+per step (mean, 99th percentile, max) against the 20 ms budget, apart for steps during a
+transfer and without. The DSP's times and the headroom are wall times on this machine,
+including any time other processes took.
 """
 
 from __future__ import annotations
@@ -36,13 +37,19 @@ from twin.cli import InputError, positive, user_errors_reported
 from twin.config import ControlConfig
 from twin.recipes import AGENT_SET_BY
 
+
+def _sets(fmt: str, period_s: float) -> LinkConfig:
+    return LinkConfig(ecd=ECDConfig(training_format=fmt, weight_period_s=period_s))
+
+
 SETTINGS = {
-    "float16 every 1 s (default)": LinkConfig(),
-    "float16 every 1 s, corrupt=0.001": LinkConfig(faults=Faults(corrupt=0.001)),
-    "float16 every 1 s, corrupt=0.01": LinkConfig(faults=Faults(corrupt=0.01)),
-    "float16 every 1 s, drop=0.05": LinkConfig(faults=Faults(drop=0.05)),
-    "float32 every 2 s": LinkConfig(ecd=ECDConfig(float16=False, weight_period_s=2.0)),
-    "one float32 set": LinkConfig(ecd=ECDConfig(float16=False, weight_period_s=math.inf)),
+    "int8 every 0.5 s (default)": LinkConfig(),
+    "int8 every 0.5 s, corrupt=0.001": LinkConfig(faults=Faults(corrupt=0.001)),
+    "int8 every 0.5 s, corrupt=0.01": LinkConfig(faults=Faults(corrupt=0.01)),
+    "int8 every 0.5 s, drop=0.05": LinkConfig(faults=Faults(drop=0.05)),
+    "float16 every 1 s": _sets("float16", 1.0),
+    "float32 every 2 s": _sets("float32", 2.0),
+    "one float32 set": _sets("float32", math.inf),
 }
 
 

@@ -10,7 +10,7 @@
   the schedules (σ, learning rates) run on the number of transitions stored;
 - its heartbeat every 100 ms, and EcdMode with σ every 200 ms and on a change of mode;
 - the actor streams back: a new transfer ``weight_period_s`` after the last began (at once
-  while the DSP has none), float16 or float32 while training and float32 after it, paced to
+  while the DSP has none), int8 (or float16, float32) while training and float32 after it, paced to
   ``weight_bus_share`` of the bitrate,
   so that the DSP's frames keep their slots and the node's transmit queue stays short (a
   socketcan queue is FIFO: a flood of chunks would hold the heartbeat up behind it).
@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Literal
 
 import can
 import numpy as np
@@ -56,13 +57,13 @@ class ECDConfig:
     """The learner's side of the protocol: weight streaming, status periods, assembly window."""
 
     # From one transfer's start to the next, and the format of the sets sent while training.
-    # float16 sets fit the bus every second (float32 ones every 2 s), so the actor the DSP
-    # runs lags the learner half as much: 5 of 5 seeds per rod held against 4 of 5 long-rod
-    # seeds with float32 every 2 s, and with a set every 5 s the long rod learned far later
-    # (README, Measured). The final set, after training, is float32 whatever this says: the
-    # DSP then runs bit for bit the actor that is saved and evaluated.
-    weight_period_s: float = 1.0
-    float16: bool = True  # training sets as float16: half the bus time, ~3 significant digits
+    # The shorter the image, the less the actor the DSP runs lags the learner's: float16
+    # sets fit the bus every second and int8 ones (0.53 of float16's bytes) every half
+    # second, where the long rod learned on 5 of 5 seeds against 3 of 5 with the lag of
+    # float16's (README, Measured). The final set, after training, is float32 whatever this
+    # says: the DSP then runs bit for bit the actor that is saved and evaluated.
+    weight_period_s: float = 0.5
+    training_format: Literal["float32", "float16", "int8"] = "int8"
     weight_bus_share: float = 0.9  # of the bitrate, for weight frames
     bitrate_bps: int = BITRATE_BPS
     ack_timeout_s: float = 0.3  # commit sent again without an answer for this long
@@ -289,7 +290,7 @@ class ECD:
             now_s >= self._next_transfer_s or self.dsp_version == 0
         ):
             self.version = protocol.next_version(self.version)
-            fmt = Format.FLOAT16 if self.config.float16 and self.learning else Format.FLOAT32
+            fmt = Format[self.config.training_format.upper()] if self.learning else Format.FLOAT32
             self.sender.start(self.version, self.agent.actor.params.numpy(), fmt, now_s)
             self.counters["sets_sent"] += 1
             self._next_transfer_s = now_s + self.config.weight_period_s

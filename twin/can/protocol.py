@@ -42,14 +42,16 @@ class Mode(enum.IntEnum):
 
 
 class Format(enum.IntEnum):
-    """How each parameter of a weight image is stored (WeightsBegin.Format), little-endian."""
+    """How the parameters of a weight image are stored (WeightsBegin.Format), little-endian:
+    one float per parameter, or INT8: groups of ``INT8_GROUP`` parameters, each a float16
+    scale d followed by the group's int8 values q (the parameter is d·q)."""
 
     FLOAT32 = 0
     FLOAT16 = 1
+    INT8 = 2
 
-    @property
-    def dtype(self) -> str:
-        return "<f4" if self is Format.FLOAT32 else "<f2"
+
+INT8_GROUP = 32  # parameters per scale of an INT8 image (the last group may be short)
 
 
 class FrameError(ValueError):

@@ -4,9 +4,10 @@ A transfer is a WeightsBegin (version, parameter count, format), the numbered ch
 weight image (6 bytes each) in blocks of 16, each block followed by a WeightsBlock with the
 CRC-32 of its chunks, and a WeightsCommit (version, CRC-32 of the whole image). The image is
 the actor's flat parameter vector (agents.dense order P0, b0, P1, b1, ...) as little-endian
-float32 or float16. The receiver fills a pending buffer, separate from the actor in use, and
-hands out a new set only when every block has passed its check and the whole image's CRC-32
-matches; anything else leaves the actor in use as it is.
+float32, float16, or int8 in groups of 32 with a float16 scale each (``Format``). The
+receiver fills a pending buffer, separate from the actor in use, and hands out a new set
+only when every block has passed its check and the whole image's CRC-32 matches; anything
+else leaves the actor in use as it is.
 
 A bad frame costs its block, not the set: a block whose chunks do not match its check, or
 that is incomplete when its check arrives, is asked for again at once with a WeightsNack
@@ -27,7 +28,7 @@ import can
 import numpy as np
 
 from twin.can import protocol
-from twin.can.protocol import BLOCK_CHUNKS, CHUNK_BYTES, Format
+from twin.can.protocol import BLOCK_CHUNKS, CHUNK_BYTES, INT8_GROUP, Format
 
 #: Queue items of a transfer besides ("chunk", i) and ("block", b).
 _BEGIN, _COMMIT = ("begin", 0), ("commit", 0)
@@ -37,9 +38,47 @@ class WeightSetError(ValueError):
     """A weight set the DSP cannot use: wrong size or format, CRC-32 mismatch, not finite."""
 
 
+_FLOATS = {Format.FLOAT32: np.dtype("<f4"), Format.FLOAT16: np.dtype("<f2")}
+_INT8_RECORD = np.dtype([("scale", "<f2"), ("q", "i1", INT8_GROUP)])  # one group's bytes
+
+
+def image_bytes(n_params: int, fmt: Format) -> int:
+    """The size of the weight image of ``n_params`` parameters in ``fmt``."""
+    if fmt is Format.INT8:
+        return n_params + -(-n_params // INT8_GROUP) * _INT8_RECORD["scale"].itemsize
+    return n_params * _FLOATS[fmt].itemsize
+
+
 def weight_image(params: np.ndarray, fmt: Format) -> bytes:
-    """The bytes a transfer carries for a flat parameter vector."""
-    return np.ascontiguousarray(params, dtype=fmt.dtype).tobytes()
+    """The bytes a transfer carries for a flat parameter vector.
+
+    INT8 is symmetric per group, as GGML's Q8_0: d = max|p|/127 as float16, q = round(p/d),
+    so a parameter is off by at most d/2, 0.4 % of its group's largest. A non-finite
+    parameter makes its group's scale non-finite: the DSP refuses the set, as a float one."""
+    params = np.asarray(params, dtype=np.float32)
+    if fmt is not Format.INT8:
+        return params.astype(_FLOATS[fmt]).tobytes()
+    groups = np.zeros(-(-len(params) // INT8_GROUP) * INT8_GROUP, dtype=np.float32)
+    groups[: len(params)] = params
+    groups = groups.reshape(-1, INT8_GROUP)
+    records = np.zeros(len(groups), dtype=_INT8_RECORD)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        records["scale"] = np.max(np.abs(groups), axis=1) / 127
+        scale = records["scale"].astype(np.float32)[:, None]
+        quantised = np.where(scale > 0, np.rint(groups / scale), 0)
+    records["q"] = np.clip(np.nan_to_num(quantised), -127, 127)
+    return records.tobytes()[: image_bytes(len(params), fmt)]  # the last group as long as it is
+
+
+def image_params(image: bytes, fmt: Format) -> np.ndarray:
+    """The float32 parameter vector a weight image holds (``weight_image`` undone)."""
+    if fmt is not Format.INT8:
+        return np.frombuffer(image, dtype=_FLOATS[fmt]).astype(np.float32)
+    groups = -(-len(image) // _INT8_RECORD.itemsize)
+    records = np.frombuffer(image.ljust(groups * _INT8_RECORD.itemsize, b"\0"), _INT8_RECORD)
+    with np.errstate(invalid="ignore"):  # inf · 0: the set is refused as non-finite
+        params = records["scale"].astype(np.float32)[:, None] * records["q"]
+    return params.ravel()[: len(image) - groups * _INT8_RECORD["scale"].itemsize]
 
 
 def chunk_count(image_bytes: int) -> int:
@@ -267,13 +306,13 @@ class WeightReceiver:
                 f"weight set v{version} has {params} parameters, this actor needs {self.n_params}"
             )
         self._refused = None
-        image_bytes = params * np.dtype(Format(fmt).dtype).itemsize
-        chunks = chunk_count(image_bytes)
+        size = image_bytes(params, Format(fmt))
+        chunks = chunk_count(size)
         blocks = block_count(chunks)
         self._pending = _Pending(
             version,
             Format(fmt),
-            image_bytes,
+            size,
             bytearray(chunks * CHUNK_BYTES),
             np.zeros(chunks, dtype=bool),
             np.full(blocks, -1, dtype=np.int64),
@@ -424,7 +463,7 @@ class WeightReceiver:
                 f"weight set v{pending.version}: CRC-32 of the received image is "
                 f"{zlib.crc32(image):08x}, the commit says {pending.crc32:08x}"
             )
-        params = np.frombuffer(image, dtype=pending.fmt.dtype).astype(np.float32)
+        params = image_params(image, pending.fmt)
         if not np.isfinite(params).all():
             self._drop(pending)
             raise WeightSetError(f"weight set v{pending.version} holds non-finite parameters")
