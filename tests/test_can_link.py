@@ -25,6 +25,7 @@ from twin.can.events import EventLog
 from twin.can.faults import Faults
 from twin.can.link import CanSource, Link, LinkConfig
 from twin.can.protocol import Format, Mode
+from twin.can.transitions import Transition
 from twin.can.weights import image_params, weight_image
 from twin.config import ControlConfig
 from twin.trainer import TrainConfig
@@ -197,6 +198,28 @@ def test_faults_never_pair_across_a_gap_nor_switch_to_a_partial_actor(harness, f
     if faults.corrupt:
         rejected = link.dsp.counters["rejected_frames"] + link.dsp.counters["rejected_sets"]
         assert rejected + link.ecd.counters["rejected_frames"] > 0
+
+
+def test_the_learner_makes_the_updates_of_the_steps_whose_transitions_were_lost(harness):
+    h = harness(config=LinkConfig(dsp=FAST.dsp, ecd=FAST.ecd, faults=Faults(drop=0.05)))
+    ticks = h.run(6.0)
+    trained = sum(t.mode is Mode.TRAIN for t in ticks)
+    assert len(h.learnt) < 0.8 * trained  # a transition needs eight frames: a third is lost
+    assert trained - 3 <= h.link.ecd.step <= trained  # yet the schedules run on every step
+
+
+def test_a_transition_stands_for_the_steps_since_the_newest_before_it(harness):
+    ecd = harness().link.ecd
+    o = np.zeros(8)
+
+    def steps(boot, step):
+        return ecd._steps_completed(Transition(boot, step, o, 0.0, 0.0, o, Mode.TRAIN))
+
+    assert [steps(0, k) for k in (5, 6, 9, 8, 10)] == [1, 1, 3, 0, 1]  # 7, 8 lost; 8 late
+    window = ecd.config.window_steps
+    assert steps(0, 10 + 5 * window) == window  # an outage, not lost frames
+    assert steps(1, 0) == 1  # a new boot starts afresh
+    assert ecd.newest == (1, 0)
 
 
 def test_corrupted_weight_frames_cost_their_blocks_and_every_set_gets_through(harness):

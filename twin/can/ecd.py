@@ -5,9 +5,11 @@
 
 - every frame that arrived: step frames become transitions (transitions.py); a DspHeartbeat
   says which actor the DSP runs and, by a new Boot, that it restarted; a NACK re-queues chunks;
-- each new transition of train mode goes into the replay memory and is followed by one DDPG
-  update (from batch_size on), so that learning per simulated second is the direct trainer's;
-  the schedules (σ, learning rates) run on the number of transitions stored;
+- each new transition of train mode goes into the replay memory and is followed by the DDPG
+  updates (from batch_size on) of the DSP steps it completes: its own and those of the
+  transitions lost before it (at most ``window_steps``), so that learning per simulated
+  second is the direct trainer's however many frames the bus loses; the schedules (σ,
+  learning rates) run on those steps;
 - its heartbeat every 100 ms, and EcdMode with σ every 200 ms and on a change of mode;
 - the actor streams back: a new transfer ``weight_period_s`` after the last began (at once
   while the DSP has none), int8 (or float16, float32) while training and float32 after it, paced to
@@ -99,7 +101,8 @@ class ECD:
         self.sender = WeightSender(config.ack_timeout_s)
         self.mode = Mode.TRAIN
         self.learning = True
-        self.step = 0  # transitions stored: the schedules' step index k
+        self.step = 0  # DSP train steps learnt for: the schedules' step index k
+        self.newest: tuple[int, int] | None = None  # (boot, step) of the newest transition
         self.version = 0  # the newest weight set sent
         self.final_version: int | None = None  # the set sent after `finish`
         self.dsp_boot: int | None = None
@@ -207,6 +210,7 @@ class ECD:
             "mode": int(self.mode),
             "learning": self.learning,
             "step": self.step,
+            "newest": self.newest,
             "version": self.version,
             "final_version": self.final_version,
             "dsp_boot": self.dsp_boot,
@@ -230,6 +234,7 @@ class ECD:
         self.sender.set_state(state["sender"])
         self._status.set_state(state["status"])
         self.mode, self.learning, self.step = Mode(state["mode"]), state["learning"], state["step"]
+        self.newest = None if state["newest"] is None else tuple(state["newest"])
         self.version, self.final_version = state["version"], state["final_version"]
         self.dsp_boot, self.dsp_version = state["dsp_boot"], state["dsp_version"]
         self.transfers = [tuple(entry) for entry in state["transfers"]]
@@ -262,6 +267,7 @@ class ECD:
             self.sender.nack(signals)
 
     def _learn(self, transition: Transition) -> None:
+        steps = self._steps_completed(transition)
         if not self.learning or transition.mode is not Mode.TRAIN:
             self.counters["not_train"] += 1
             return
@@ -272,10 +278,24 @@ class ECD:
             transition.reward,
             transition.next_observation,
         )
-        losses, updates = agent.train_step(self.step)
-        self._losses += losses
-        self._loss_count += updates
-        self.step += 1
+        for _ in range(steps):
+            losses, updates = agent.train_step(self.step)
+            self._losses += losses
+            self._loss_count += updates
+            self.step += 1
+
+    def _steps_completed(self, transition: Transition) -> int:
+        """The DSP steps since the newest transition before this one: 1 with nothing lost
+        between, more for those lost (at most ``window_steps``: a longer gap is an outage
+        or another mode, not frames lost), 0 for a transition older than that one (late:
+        its step was counted)."""
+        key = (transition.boot, transition.step)
+        if self.newest is None or transition.boot != self.newest[0]:
+            self.newest = key
+            return 1
+        steps = min(max(transition.step - self.newest[1], 0), self.config.window_steps)
+        self.newest = max(self.newest, key)
+        return steps
 
     def _send_status(self, now_s: float) -> None:
         sigma = self.agent.sigma(self.step) if self.mode is Mode.TRAIN else 0.0
