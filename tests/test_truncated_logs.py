@@ -35,9 +35,14 @@ def logs(tmp_path_factory) -> dict[str, Path]:
 
 
 def cut(path: Path, out: Path, keep: float) -> Path:
-    """The first ``keep`` share of the file's bytes, as a logger killed there leaves it."""
+    """About the first ``keep`` share of the file's bytes, as a logger killed there leaves
+    it: a text log mid-line (nine bytes into the line), not where the header's length (it
+    names the file) happens to put it. A text log cut at a line's end is a complete log."""
     data = path.read_bytes()
-    out.write_bytes(data[: int(len(data) * keep)])
+    end = int(len(data) * keep)
+    if path.suffix != ".blf":
+        end = data.rindex(b"\n", 0, end) + 10
+    out.write_bytes(data[:end])
     return out
 
 
