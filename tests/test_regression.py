@@ -7,15 +7,19 @@ are in models/policies/<name>.json). The reference controller's bounds are in te
 
 import json
 
+import numpy as np
 import pytest
 
 import twin
+from agents.policy import NumpyActor
 from eval.metrics import trial_metrics
-from eval.policies import make_policy
+from eval.policies import make_policy, policy_and_control
 from eval.robustness import rig_trial
 from eval.rollout import rollout
 from twin import boxes
 from twin.actors import POLICIES_DIR
+from twin.can.protocol import Format
+from twin.can.weights import image_params, weight_image
 from twin.config import ControlConfig
 from twin.trial import run_trial
 
@@ -41,6 +45,22 @@ def test_shipped_policy_swings_up_and_holds(policy, model):
     assert metrics["held"], metrics
     assert metrics["swing_up_time_s"] <= SWING_UP_BOUND_S[policy, model]
     assert metrics["hard_limit_hits"] == 0
+
+
+@pytest.mark.parametrize(("policy", "model"), sorted(SWING_UP_BOUND_S))
+def test_shipped_policy_sent_as_an_int8_set_still_swings_up_and_holds(policy, model):
+    """The DSP runs the int8 sets while training: rounding costs a policy no swing-up."""
+    actor, control = policy_and_control(policy, model)
+    pairs = zip(actor.weights, actor.biases, strict=True)
+    flat = np.concatenate([p.ravel() for pair in pairs for p in pair])
+    held = image_params(weight_image(flat, Format.INT8), Format.INT8)
+    assert 0 < np.abs(held - flat).max() < 0.02
+    sizes = [actor.weights[0].shape[1], *(w.shape[0] for w in actor.weights)]
+    rounded = NumpyActor.from_flat(held, sizes, actor.leaky_alpha, actor.output_bound)
+    env = twin.make_env(model, config=control, time_limit_s=float("inf"))
+    metrics = trial_metrics(run_trial(env, rounded, TRIAL_S))
+    assert metrics["held"], metrics
+    assert metrics["swing_up_time_s"] <= SWING_UP_BOUND_S[policy, model]
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
