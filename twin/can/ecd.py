@@ -61,9 +61,10 @@ class ECDConfig:
     # From one transfer's start to the next, and the format of the sets sent while training.
     # The shorter the image, the less the actor the DSP runs lags the learner's: float16
     # sets fit the bus every second and int8 ones (0.53 of float16's bytes) every half
-    # second, where the long rod learned on 5 of 5 seeds against 3 of 5 with the lag of
-    # float16's (README, Measured). The final set, after training, is float32 whatever this
-    # says: the DSP then runs bit for bit the actor that is saved and evaluated.
+    # second. With half of float16's lag the direct trainer still held the long rod 5 of 5,
+    # with all of it 3 of 5; over the int8 link at corrupt=0.001 it held 5 of 5 (README,
+    # Measured). The final set, after training, is float32 whatever this says: the DSP then
+    # runs bit for bit the actor that is saved and evaluated.
     weight_period_s: float = 0.5
     training_format: Literal["float32", "float16", "int8"] = "int8"
     weight_bus_share: float = 0.9  # of the bitrate, for weight frames
