@@ -12,10 +12,10 @@
   learning rates) run on those steps;
 - its heartbeat every 100 ms, and EcdMode with σ every 200 ms and on a change of mode;
 - the actor streams back: a new transfer ``weight_period_s`` after the last began (at once
-  while the DSP has none), int8 (or float16, float32) while training and float32 after it, paced to
-  ``weight_bus_share`` of the bitrate,
-  so that the DSP's frames keep their slots and the node's transmit queue stays short (a
-  socketcan queue is FIFO: a flood of chunks would hold the heartbeat up behind it).
+  while the DSP has none), int8 (or float16, float32) while training and float32 after it,
+  paced to ``weight_bus_share`` of the bitrate, so that the DSP's frames keep their slots and
+  the node's transmit queue stays short (a socketcan queue is FIFO: a flood of chunks would
+  hold the heartbeat up behind it).
 
 ``check_link(now_s)`` (after a poll) raises ``LinkStalled`` when no transition has been
 learnt from for ``stall_timeout_s`` while training — the DSP silent (switched off, a cable
