@@ -200,12 +200,22 @@ def test_faults_never_pair_across_a_gap_nor_switch_to_a_partial_actor(harness, f
         assert rejected + link.ecd.counters["rejected_frames"] > 0
 
 
-def test_the_learner_makes_the_updates_of_the_steps_whose_transitions_were_lost(harness):
-    h = harness(config=LinkConfig(dsp=FAST.dsp, ecd=FAST.ecd, faults=Faults(drop=0.05)))
+@pytest.mark.parametrize(
+    "copies, learnt_share", [(1, (0.55, 0.8)), (2, (0.94, 1.0))], ids=["once", "twice"]
+)
+def test_the_learner_makes_the_updates_of_the_steps_whose_transitions_were_lost(
+    harness, copies, learnt_share
+):
+    """At 5 % loss a transition, eight frames, is lost with 1 - 0.95^8 = 34 % when each frame
+    goes once, and with 1 - (1 - 0.05^2)^8 = 2 % when it goes twice."""
+    dsp = dataclasses.replace(FAST.dsp, step_frame_copies=copies)
+    h = harness(config=LinkConfig(dsp=dsp, ecd=FAST.ecd, faults=Faults(drop=0.05)))
     ticks = h.run(6.0)
+    h.check_transitions()
     trained = sum(t.mode is Mode.TRAIN for t in ticks)
-    assert len(h.learnt) < 0.8 * trained  # a transition needs eight frames: a third is lost
-    assert trained - 3 <= h.link.ecd.step <= trained  # yet the schedules run on every step
+    low, high = learnt_share
+    assert low * trained < len(h.learnt) <= high * trained
+    assert trained - 3 <= h.link.ecd.step <= trained  # the schedules run on every step
 
 
 def test_a_transition_stands_for_the_steps_since_the_newest_before_it(harness):
@@ -243,7 +253,8 @@ def test_an_ecd_that_stops_mid_transfer(harness, on_loss):
     ticks = h.run(2.0, poll_ecd=False)
     assert h.link.dsp.active_version == version and h.link.dsp.actor is actor
     measured = protocol.DATABASE.get_message_by_name("DspMeasured").frame_id
-    assert sum(m.arbitration_id == measured for m in h.drain_frames()) == len(ticks)
+    copies = h.link.dsp.config.step_frame_copies
+    assert sum(m.arbitration_id == measured for m in h.drain_frames()) == copies * len(ticks)
     late = ticks[30:]  # the 0.5 s heartbeat timeout has passed
     expected = Mode.RUN if on_loss == "hold" else Mode.STOP
     assert all(t.mode is expected for t in late) and h.link.dsp.heartbeat_lost
@@ -266,7 +277,8 @@ def test_a_dsp_restart_mid_transfer(harness):
     ticks = h.run(2.0)
     assert ecd.counters["dsp_restarts"] == 1
     measured = protocol.DATABASE.get_message_by_name("DspMeasured").frame_id
-    assert sum(m.arbitration_id == measured for m in h.drain_frames()) == len(ticks)
+    copies = h.link.dsp.config.step_frame_copies
+    assert sum(m.arbitration_id == measured for m in h.drain_frames()) == copies * len(ticks)
     assert h.link.dsp.actor is not None and ticks[-1].mode is Mode.TRAIN
     assert {b for b, _ in h.switches} == {0, 1}
     h.check_transitions()  # keyed by boot: a transition across the restart would not be found
@@ -287,7 +299,8 @@ def test_transfer_times_and_idle_bus_load_of_the_full_actor(harness):
     for fmt, count in frames.items():
         paced_s = (count + 2) * frame_bits(8) / (0.9 * 1e6)
         assert paced_s - 0.02 < durations[fmt] < paced_s + 0.04, fmt  # + the DSP's tick
-    expected = (50 * 5 * 135 + 10 * 135 + 10 * 95 + 5 * 95) / 1e6  # step frames, beats, mode
+    step_frames = 50 * 5 * DSPConfig().step_frame_copies * 135
+    expected = (step_frames + 10 * 135 + 10 * 95 + 5 * 95) / 1e6  # and heartbeats, mode
     assert idle == pytest.approx([expected] * 2, rel=1e-3)
 
 

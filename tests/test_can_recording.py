@@ -115,7 +115,9 @@ def test_options_that_need_the_other_link_are_refused(args):
 
 def test_faults_from_the_command_line_lose_frames_and_show_in_the_log(tmp_path):
     out = tmp_path / "faulty"
-    train.main([*SHORT, "--faults", "drop=0.05", "--faults", "seed=3", "--out", str(out)])
+    faults = ["--faults", "drop=0.05", "--faults", "seed=3"]
+    once = ["--dsp", "step_frame_copies=1"]  # so that steps go missing from the log
+    train.main([*SHORT, *faults, *once, "--out", str(out)])
     assert json.loads((out / "config.json").read_text())["link"]["faults"]["drop"] == 0.05
     (line,) = [json.loads(t) for t in (out / "metrics.jsonl").read_text().splitlines()]
     assert line["bus"]["dropped_frames"] > 0 and line["bus"]["lost_transitions"] > 0

@@ -215,19 +215,24 @@ def test_terminal_state_restarts_the_plant(frames, tmp_path):
     assert not recording.missing.any()
 
 
-def test_corrupted_frames_are_rejected(frames, tmp_path):
-    broken = []
+@pytest.mark.parametrize("copies_hit", [1, 2], ids=["one copy", "both copies"])
+def test_corrupted_frames_are_rejected(frames, tmp_path, copies_hit):
+    """The DSP sends each step frame twice: step 42 is missing only when both are bad."""
+    broken, hit = [], 0
     for frame in frames:
-        if step_of(frame) == 42 and frame.arbitration_id == 0x100:
+        if step_of(frame) == 42 and frame.arbitration_id == 0x100 and hit < copies_hit:
             data = bytearray(frame.data)
             data[5] ^= 0x10
             frame = can.Message(
                 timestamp=frame.timestamp, arbitration_id=0x100, data=data, is_extended_id=False
             )
+            hit += 1
         broken.append(frame)
     recording = read_recording(write(broken, tmp_path / "flipped.blf"))
-    assert recording.info.rejected_frames == {"DspMeasured": 1}
-    np.testing.assert_array_equal(np.flatnonzero(recording.missing), [42])
+    assert recording.info.rejected_frames == {"DspMeasured": copies_hit}
+    missing = np.flatnonzero(recording.missing)
+    np.testing.assert_array_equal(missing, [42] if copies_hit == 2 else [])
+    assert np.isfinite(recording.x_m[42]) == (copies_hit == 1)
 
 
 def test_step_counter_wraps_and_reboots_start_a_session(logs, frames, tmp_path):
@@ -272,7 +277,7 @@ def test_an_hour_of_traffic_reads_in_bounded_memory(tmp_path):
 def test_frames_lost_on_the_bus_show_as_missing_steps(tmp_path):
     path = tmp_path / "synthetic-lossy.log"
     rig = SyntheticRig(parameters=true_parameters("long_rod"), seed=5)
-    make_recording(rig, [path], seconds=4.0, drop=0.05, epoch_s=1.7e9)
+    make_recording(rig, [path], seconds=4.0, drop=0.3, epoch_s=1.7e9)  # both copies: 9 %
     recording = read_recording(path)
     assert len(recording) == 200 and recording.missing.any()
     assert recording.info.counter_jumps == np.count_nonzero(recording.gap) > 0

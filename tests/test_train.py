@@ -401,6 +401,7 @@ def test_an_override_of_the_wrong_type_is_refused(config, text, message):
         (["--agent", "dt_s=0.01"], "DDPGConfig.dt_s is set by the control period"),
         (["--ecd", "training_format=float16"], "--ecd needs --link can"),
         (["--dsp", "on_heartbeat_loss=stop"], "--dsp needs --link can"),
+        (["--dsp", "step_frame_copies=0"], "DSPConfig.step_frame_copies must be an integer >= 1"),
         (["--faults", "drop=0.01"], "--faults needs --link can"),
         (["--faults", "drop=2"], "Faults.drop is a probability"),
         (["--link", "direct", "--realtime"], "--realtime needs --link can"),

@@ -3,7 +3,8 @@
 Each control step k (``tick``): handle what arrived (EcdMode, ECD heartbeats, weight frames);
 choose a_k with the actor in use, numpy only (agents.NumpyActor in float32, what a DSP
 computes); step the twin, whose task does the encoders, PLLs, safeguards, clipping and the
-reward; send the five step frames of k; every 100 ms a DspHeartbeat.
+reward; send the five step frames of k (each twice by default, ``step_frame_copies``);
+every 100 ms a DspHeartbeat.
 
 Exploration noise is added here, in train mode: the action has to be ready within the step,
 and asking the ECD for it would put the bus inside the control loop. The OU process (μ, T_s)
@@ -68,6 +69,10 @@ class DSPConfig:
     # Excite mode: an EcdCommand older than this is stale (command 0). The ECD answers each
     # step's DspMeasured, so a fresh one is < 20 ms old; 50 ms bridges one lost frame.
     command_timeout_s: float = 0.05
+    # Each step frame goes out this many times, the ECD keeps the first that arrives. A
+    # transition needs eight frames, so with a share p lost it is lost with 1 - (1 - p^n)^8:
+    # a third at p = 5 % with one copy, 2 % with two, for 3.4 % more of the bus per copy.
+    step_frame_copies: int = 2
     boot: int = 0  # boot counter, mod 16: a restarted DSP counts on
     noise_seed: int = 0
 
@@ -79,6 +84,8 @@ class DSPConfig:
         for name in ("heartbeat_timeout_s", "nack_period_s", "command_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"DSPConfig.{name} must be > 0")
+        if not (isinstance(self.step_frame_copies, int) and self.step_frame_copies >= 1):
+            raise ValueError("DSPConfig.step_frame_copies must be an integer >= 1")
         if not self.bring_down_after_upright_s >= 0:
             raise ValueError("DSPConfig.bring_down_after_upright_s must be >= 0 (0 = never)")
         if not 0 <= self.boot < protocol.BOOT_MODULO:
@@ -308,8 +315,15 @@ class DSP:
     def _header(self) -> dict[str, int]:
         return {"Step": self.step % STEP_MODULO, "Boot": self.config.boot}
 
-    def _send_state(self, observation) -> None:
+    def _send_step_frames(self, frames: tuple[tuple[str, dict], ...]) -> None:
+        """The frames of step k, each ``step_frame_copies`` times, all of them once before
+        any again: copies apart are less likely to be lost together."""
         header = self._header()
+        for _ in range(self.config.step_frame_copies):
+            for name, signals in frames:
+                self.bus.send(protocol.encode(name, header | signals))
+
+    def _send_state(self, observation) -> None:
         x_m, theta_rad = observation["measured"]
         v_hat_m_s, omega_hat_rad_s = observation["estimates"]
         v_applied_m_s = observation["command"][1]
@@ -318,16 +332,13 @@ class DSP:
             ("DspEstimated", {"VHat": v_hat_m_s, "OmegaHat": omega_hat_rad_s}),
             ("DspSetpoints", {"VApplied": v_applied_m_s, "XRef": self.env.task.x_ref_m}),
         )
-        for name, signals in frames:
-            self.bus.send(protocol.encode(name, header | signals))
+        self._send_step_frames(frames)
 
     def _send_command(self, a: float, time_step) -> None:
-        header = self._header()
         observation = time_step.observation
         action = {"A": a, "Mode": self.mode, "Safeguard": int(observation["safeguard"])}
-        self.bus.send(protocol.encode("DspAction", header | action))
         reward = {"R": time_step.reward, "Region": int(observation["region"])}
-        self.bus.send(protocol.encode("DspReward", header | reward))
+        self._send_step_frames((("DspAction", action), ("DspReward", reward)))
 
     def _send_heartbeat(self, now_s: float) -> None:
         if not self._heartbeat.due(now_s):

@@ -6,7 +6,8 @@
 In excite mode (``Mode.EXCITE``) the DSP applies the ECD's ``EcdCommand`` instead of an
 actor, through its safeguards and clipping, so that any experiment runs without an actor and
 without a change to the DSP's program. ``Exciter`` is the ECD's side: for each DspMeasured it
-receives (step k) it sends the script's next command (the DSP applies it in step k+1), and it
+receives (step k; once a step, as the DSP repeats its step frames) it sends the script's next
+command (the DSP applies it in step k+1), and it
 keeps EcdHeartbeat and EcdMode going: excite while the script lasts, stop after it. A lost
 DspMeasured delays the rest of the script by a step; the DSP records what it applied, which
 is what a replay uses.
@@ -62,6 +63,7 @@ class Exciter:
         self.commands_m_s = np.asarray(commands_m_s, dtype=np.float64)
         self.sent = 0  # commands sent so far
         self.last_measured_s: float | None = None  # when the last DspMeasured arrived
+        self._answered: tuple[int, int] | None = None  # (Boot, Step) of the last one answered
         self._status = protocol.EcdStatus()
         self._counter = 0
 
@@ -74,18 +76,21 @@ class Exciter:
         return Mode.STOP if self.done else Mode.EXCITE
 
     def poll(self, now_s: float) -> None:
-        """Answer each DspMeasured that arrived with the next command; the status frames."""
+        """Answer each step's DspMeasured that arrived with the next command (a repeat of the
+        step answered last is not answered again); the status frames."""
         while (frame := self.bus.recv(0.0)) is not None:
             if self.tap is not None:
                 self.tap(frame)
             if frame.arbitration_id != _MEASURED_ID or frame.is_extended_id:
                 continue
             try:
-                protocol.decode(frame)
+                _, measured = protocol.decode(frame)
             except FrameError:
                 continue
             self.last_measured_s = now_s
-            if not self.done:
+            step = (measured["Boot"], measured["Step"])
+            if not self.done and step != self._answered:
+                self._answered = step
                 signals = {"Counter": self._counter, "VStar": self.commands_m_s[self.sent]}
                 self.bus.send(protocol.encode("EcdCommand", signals))
                 self._counter = (self._counter + 1) % 16
