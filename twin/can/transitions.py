@@ -4,9 +4,10 @@ Each control step k the DSP sends five frames tagged (Boot, Step = k mod 2^16): 
 state o_k, two for the action a_k and reward r_{k+1}. Transition k is emitted once the state
 and command of k and the state of k+1 are in, from the same boot. Whatever is missing — a
 lost or corrupted frame, or the command a terminal state never has — leaves its transitions
-out. A repeated frame is ignored; a different frame for the same step and kind spoils that
-step. Frames more than ``window_steps`` behind the newest are late and ignored; a new boot
-number drops everything of the old one.
+out. A repeated frame is ignored (the DSP sends each twice, DSPConfig.step_frame_copies); a
+different frame for the same step and kind spoils that step. Frames more than
+``window_steps`` behind the newest are late and ignored; a new boot number drops everything
+of the old one.
 
 o_k is the task's own observation formula (twin.task.SwingUp.features) applied to the
 decoded state: what the DSP's actor saw, up to the frames' resolution.
