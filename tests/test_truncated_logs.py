@@ -103,6 +103,24 @@ def test_a_last_line_that_only_lacks_its_newline_is_complete(logs, tmp_path, suf
     assert recording.info.frames == read_recording(logs[suffix]).info.frames
 
 
+@pytest.mark.parametrize("suffix", ("asc", "trc"))
+def test_a_last_line_cut_between_the_digits_of_a_byte_is_half_written(logs, tmp_path, suffix):
+    """``… 4C B`` must not be read as a whole frame whose last byte is 0x0B."""
+    data = logs[suffix].read_bytes()
+    line_end = data.index(b"\n", len(data) // 2)
+    line_end -= data[line_end - 1 : line_end] == b"\r"  # TRC lines end in CR LF
+    assert data[line_end - 3 : line_end - 2] == b" "  # the line ends in a byte's two digits
+    path = tmp_path / f"half-byte.{suffix}"
+    path.write_bytes(data[: line_end - 1])
+    recording = read_recording(path)
+    truncation = recording.info.truncated
+    assert truncation is not None and "its last line is half written" in truncation.evidence[0]
+    assert not recording.info.rejected_frames  # the frame is dropped, not read with a bad byte
+    before = tmp_path / f"line-before.{suffix}"
+    before.write_bytes(data[: data.rindex(b"\n", 0, line_end) + 1])
+    assert recording.info.frames == read_recording(before).info.frames
+
+
 def test_an_asc_without_its_closing_line_is_truncated(logs, tmp_path):
     lines = logs["asc"].read_bytes().splitlines(keepends=True)
     assert lines[-1].strip() == b"End TriggerBlock"

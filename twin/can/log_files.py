@@ -8,13 +8,16 @@ python-can's readers pass over some of these silently and fail on others, each i
 ``open_log`` hands out the reader; an error the reader raises at the cut ends the read, the
 frames before it kept (``at_cut``); anywhere else it is corruption. Once read,
 ``truncation`` says whether, and by how much, the log was cut short. A text log whose last
-line only lacks its newline is complete.
+line only lacks its newline is complete, unless it is an ASC line ending in one hex digit:
+python-can's ASC reader takes a line cut between the two digits of its last data byte as a
+whole frame with a wrong last byte (``… 4C B`` as 0x0B); its TRC reader refuses such a line.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import string
 import struct
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
@@ -179,7 +182,8 @@ class TextFile(LogFile):
     def truncation(self, frames_read, last_s, held, failed, whole):
         last = self.lines.last_line
         evidence, partial = [], 0
-        if last is not None and not _whole_line(last, held, failed, whole):
+        half_byte = self.path.suffix.lower() == ".asc" and _ends_in_half_byte(last)
+        if last is not None and (half_byte or not _whole_line(last, held, failed, whole)):
             partial, held = len(last.encode()), []
             evidence.append(f"its last line is half written ({partial} bytes)")
         if self.path.suffix.lower() == ".asc" and not self._ends_trigger_block():
@@ -256,6 +260,12 @@ def _whole_line(line: str, frames: list[can.Message], failed: bool, whole) -> bo
         return all(whole(frame) for frame in frames)
     text = line.strip()
     return not text or text.startswith((";", "//")) or text.lower() == _ASC_END.decode()
+
+
+def _ends_in_half_byte(line: str | None) -> bool:
+    """Whether ``line`` ends in a single hex digit: the first of a data byte's two."""
+    tokens = (line or "").split()
+    return bool(tokens) and len(tokens[-1]) == 1 and tokens[-1] in string.hexdigits
 
 
 @contextlib.contextmanager
