@@ -6,6 +6,8 @@ from pathlib import Path
 import can
 import cantools
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from twin.can import protocol
 from twin.can.protocol import DATABASE, FrameError
@@ -57,6 +59,24 @@ def test_every_frame_round_trips_through_python_can_and_cantools(message):
     for signal, value in values.items():
         if signal != "Crc":
             assert decoded[signal] == pytest.approx(value, rel=1e-6, abs=1e-9), signal
+
+
+@given(index=st.integers(0, protocol.MAX_CHUNKS - 1), data=st.binary(min_size=6, max_size=6))
+def test_a_chunk_packed_by_hand_is_the_dbcs_frame(index, data):
+    """encode_chunk and decode's chunk path against cantools on the DBC's WeightsChunk."""
+    message = DATABASE.get_message_by_name("WeightsChunk")
+    frame = protocol.encode_chunk(index, data)
+    by_cantools = protocol.encode(
+        "WeightsChunk", {"Index": index, "Data": int.from_bytes(data, "little")}
+    )
+    assert bytes(frame.data) == bytes(by_cantools.data) and frame.arbitration_id == message.frame_id
+    assert protocol.decode(frame) == ("WeightsChunk", message.decode(bytes(frame.data)))
+
+
+@pytest.mark.parametrize(("index", "data"), [(-1, bytes(6)), (1 << 16, bytes(6)), (0, bytes(5))])
+def test_a_chunk_out_of_its_range_is_refused(index, data):
+    with pytest.raises(ValueError, match="WeightsChunk"):
+        protocol.encode_chunk(index, data)
 
 
 def test_physical_values_are_clipped_to_their_range_and_counters_are_not():

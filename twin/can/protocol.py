@@ -1,6 +1,7 @@
 """The CO3620 CAN protocol: the frames of ``co3620.dbc`` as python-can messages, via cantools.
 
-Encoding and decoding are cantools' (``Message.encode``/``decode`` on the DBC); the end-to-end
+Encoding and decoding are cantools' (``Message.encode``/``decode`` on the DBC), but for
+WeightsChunk (``encode_chunk``, and in ``decode``); the end-to-end
 CRC of the frames that carry a ``Crc`` signal is cantools' AUTOSAR profile-2 CRC-8 with the
 frame id's low byte as data id. Physical signals are clipped to their DBC range before
 encoding (cantools raises otherwise); integer counters are not, so an out-of-range counter is
@@ -85,6 +86,20 @@ def encode(name: str, signals: dict[str, float]) -> can.Message:
     return can.Message(arbitration_id=message.frame_id, data=data, is_extended_id=False)
 
 
+_CHUNK = DATABASE.get_message_by_name("WeightsChunk")
+
+
+def encode_chunk(index: int, data: bytes) -> can.Message:
+    """WeightsChunk ``index`` carrying the image bytes ``data``, packed by hand: its layout is
+    the 16-bit index, then the six bytes as they are (the DBC's Data signal, little-endian).
+    A set is thousands of chunks, and cantools' encoding (~60 µs a frame) was a fifth of a
+    ``--link can`` run's time. The tests check that both give the same bytes."""
+    if not 0 <= index < MAX_CHUNKS or len(data) != CHUNK_BYTES:
+        raise ValueError(f"WeightsChunk {index} with {len(data)} bytes: 0..65535, 6 bytes")
+    payload = index.to_bytes(2, "little") + bytes(data)
+    return can.Message(arbitration_id=_CHUNK.frame_id, data=payload, is_extended_id=False)
+
+
 def decode(frame: can.Message) -> tuple[str, dict[str, float]]:
     """(message name, raw-choice signal values) of a received frame, or FrameError."""
     if frame.is_extended_id or frame.is_remote_frame or frame.is_error_frame or frame.is_fd:
@@ -103,6 +118,9 @@ def decode(frame: can.Message) -> tuple[str, dict[str, float]]:
         raise FrameError(
             f"{message.name} (0x{message.frame_id:03X}) fails its E2E CRC: {data.hex()}"
         )
+    if message is _CHUNK:  # by hand, as encode_chunk
+        index, chunk = int.from_bytes(data[:2], "little"), int.from_bytes(data[2:], "little")
+        return message.name, {"Index": index, "Data": chunk}
     return message.name, message.decode(data, decode_choices=False)
 
 

@@ -259,7 +259,7 @@ class WeightSender:
         version = transfer.version
         if kind == "chunk":
             data = transfer.padded[number * CHUNK_BYTES : (number + 1) * CHUNK_BYTES]
-            return protocol.encode("WeightsChunk", {"Index": number, "Data": _as_int(data)})
+            return protocol.encode_chunk(number, data)
         if kind == "block":
             signals = {"Version": version, "Block": number}
             return protocol.encode("WeightsBlock", signals | {"Crc32": transfer.block_crc(number)})
@@ -485,7 +485,3 @@ def _whole_set(chunks: int) -> collections.deque:
         queue.append(("block", block))
     queue.append(_COMMIT)
     return queue
-
-
-def _as_int(data: bytes) -> int:
-    return int.from_bytes(data, "little")
