@@ -38,7 +38,7 @@ from tqdm import tqdm
 from eval import cluster
 from eval.rollout import rollout
 from twin import models, train
-from twin.cli import positive, user_errors_reported
+from twin.cli import number, positive, user_errors_reported
 from twin.figures import save_figure
 from twin.files import LOGS_DIR, write_text_atomically
 
@@ -243,7 +243,14 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--models", nargs="+", default=["long_rod", "short_rod"])
     parser.add_argument(
-        "--seeds", type=positive(int), default=5, help="agents per model (seeds 0..N-1)"
+        "--seeds", type=positive(int), default=5, help="agents per model (seeds S..S+N-1)"
+    )
+    parser.add_argument(
+        "--first-seed",
+        type=number(int, at_least=0),
+        default=0,
+        metavar="S",
+        help="the first agent's seed (default 0): tune on seeds a study you report does not use",
     )
     parser.add_argument(
         "--minutes",
@@ -285,7 +292,7 @@ def main(argv: list[str] | None = None) -> dict:
         jobs = [
             (args.out, m, s, args.minutes, args.train_arg)
             for m in args.models
-            for s in range(args.seeds)
+            for s in range(args.first_seed, args.first_seed + args.seeds)
         ]
         agents = trained_agents(args, jobs)
         study = {"agents": agents, "table": success_table(agents)}

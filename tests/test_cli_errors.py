@@ -295,6 +295,7 @@ EVALUATION_CASES = [
         plain_pendulum,
     ),
     ("eval.study", ["--out", "{tmp}", "--seeds", "0"], "argument --seeds: must be an int > 0"),
+    ("eval.study", ["--out", "{tmp}", "--first-seed", "-1"], "argument --first-seed: must be"),
     ("eval.study", ["--out", "{tmp}", "--workers", "0"], "argument --workers"),
     ("eval.study", ["--out", "{tmp}", "--address", "auto"], "--address needs --backend ray"),
     (

@@ -94,3 +94,11 @@ def test_a_final_actor_is_rerun_with_and_without_the_safeguards(tmp_path):
     assert guarded["hard_limit_hits"] == 0
     assert all(v["activations"] == 0 for v in unguarded["safeguards"].values())
     assert unguarded["hard_limit_hits"] == 1  # without it the cart ends at the hard limit
+
+
+def test_first_seed_moves_the_agents_seeds(tmp_path):
+    """Seeds 100 and 101, as for tuning on seeds a reported study never uses."""
+    tiny = ["--models", "short_rod", "--seeds", "2", "--minutes", "0.05", "--workers", "1"]
+    found = study.main([*tiny, "--first-seed", "100", "--out", str(tmp_path)])
+    assert [a["run"] for a in found["agents"]] == ["short_rod-seed100", "short_rod-seed101"]
+    assert [a["seed"] for a in found["agents"]] == [100, 101]
