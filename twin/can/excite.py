@@ -7,10 +7,9 @@ In excite mode (``Mode.EXCITE``) the DSP applies the ECD's ``EcdCommand`` instea
 actor, through its safeguards and clipping, so that any experiment runs without an actor and
 without a change to the DSP's program. ``Exciter`` is the ECD's side: for each DspMeasured it
 receives (step k; once a step, as the DSP repeats its step frames) it sends the script's next
-command (the DSP applies it in step k+1), and it
-keeps EcdHeartbeat and EcdMode going: excite while the script lasts, stop after it. A lost
-DspMeasured delays the rest of the script by a step; the DSP records what it applied, which
-is what a replay uses.
+command (the DSP applies it in step k+1), and it keeps EcdHeartbeat and EcdMode going:
+excite while the script lasts, stop after it. A lost DspMeasured delays the rest of the
+script by a step; the DSP records what it applied, which is what a replay uses.
 
 ``Exciter`` runs on any python-can bus: the emulated DSP's (``eval.make_recording``) or the
 rig's. The CLI plays ``twin.excitation.Excitation`` (speed pulses and a chirp with the pole
