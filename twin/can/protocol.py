@@ -1,9 +1,9 @@
 """The CO3620 CAN protocol: the frames of ``co3620.dbc`` as python-can messages, via cantools.
 
 Encoding and decoding are cantools' (``Message.encode``/``decode`` on the DBC), but for
-WeightsChunk (``encode_chunk``, and in ``decode``); the end-to-end
-CRC of the frames that carry a ``Crc`` signal is cantools' AUTOSAR profile-2 CRC-8 with the
-frame id's low byte as data id. Physical signals are clipped to their DBC range before
+WeightsChunk (``encode_chunk``, and in ``decode``); the end-to-end CRC of the frames that
+carry a ``Crc`` signal is cantools' AUTOSAR profile-2 CRC-8 with the frame id's low byte as
+data id. Physical signals are clipped to their DBC range before
 encoding (cantools raises otherwise); integer counters are not, so an out-of-range counter is
 an error. A frame that cannot be used raises ``FrameError``, which names it and says why.
 """
