@@ -169,6 +169,23 @@ def test_a_randomized_run_redraws_the_rig_at_each_restart_and_resumes_bit_identi
     assert deterministic(resumed) == deterministic(run_dir)
 
 
+def test_a_run_with_x_ref_practice_trains_at_its_steps_and_resumes_bit_identically(tmp_path):
+    run_dir = tmp_path / "run"
+    practice = ["--x-ref-practice", "0.08", "--x-ref-hold", "0.5"]
+    train.main(["--model", "short_rod", "--seed", "1", "--out", str(run_dir), *SHORT, *practice])
+    saved = json.loads((run_dir / "config.json").read_text())["train"]
+    assert saved["x_ref_practice_m"] == 0.08 and saved["x_ref_practice_hold_s"] == 0.5
+    last = run_dir / "checkpoints" / "step-0000300" / "agent.safetensors"
+    memory = DDPG.load_training_state(last).memory
+    x_ref = memory.data[: memory.size, 6] * ControlConfig().x_max_m  # o_k's x_ref / x_max
+    assert (x_ref[:25] == 0).all()  # the first hold, 0.5 s: the swing-up from rest at 0
+    assert len(np.unique(x_ref)) >= 6 and np.abs(x_ref).max() <= 0.08 + 1e-7  # 6 s of holds
+    resumed = resumed_copy(run_dir, tmp_path, "step-0000150")
+    train.main(["--resume", str(resumed), "--no-progress"])
+    assert_same_agent(resumed, run_dir)
+    assert deterministic(resumed) == deterministic(run_dir)
+
+
 def new_agent(argv):
     """The agent a new run with the options ``argv`` starts with."""
     parser = train.build_parser()
@@ -402,6 +419,9 @@ def test_an_override_of_the_wrong_type_is_refused(config, text, message):
         (["--ecd", "training_format=float16"], "--ecd needs --link can"),
         (["--dsp", "on_heartbeat_loss=stop"], "--dsp needs --link can"),
         (["--dsp", "step_frame_copies=0"], "DSPConfig.step_frame_copies must be an integer >= 1"),
+        (["--x-ref-practice", "0.2"], "--x-ref-practice 0.2 m is beyond x_safe = 0.17 m"),
+        (["--x-ref-practice", "-0.1"], "argument --x-ref-practice: must be a float >= 0"),
+        (["--x-ref-hold", "0"], "argument --x-ref-hold: must be a float > 0"),
         (["--faults", "drop=0.01"], "--faults needs --link can"),
         (["--faults", "drop=2"], "Faults.drop is a probability"),
         (["--link", "direct", "--realtime"], "--realtime needs --link can"),

@@ -1,11 +1,15 @@
-"""x_ref as a command over time: the schedule, its parser, the task and trial following it."""
+"""x_ref as a command over time: the schedule, its parser, the task and trial following it;
+random practice steps to train on."""
 
 import numpy as np
 import pytest
 
 import twin
+from twin.snapshot import get_env_state, set_env_state
 from twin.trial import run_trial
-from twin.x_ref import XRefSchedule
+from twin.x_ref import PracticeSteps, XRefSchedule
+
+PRACTICE = PracticeSteps(range_m=0.1, hold_s=0.2)
 
 
 def test_a_schedule_holds_each_step_until_the_next():
@@ -48,3 +52,62 @@ def test_the_observation_and_the_trial_follow_the_schedule():
 def test_a_schedule_beyond_x_safe_is_refused():
     with pytest.raises(ValueError, match=r"x_ref_m must lie within ±x_safe = ±0.17 m, got 0.18"):
         twin.make_env("long_rod", x_ref_m=XRefSchedule.parse("0:0,1:0.18"))
+
+
+def practised_x_ref(env, seconds: float) -> np.ndarray:
+    """x_ref_k of each step of ``seconds`` with the cart held (action 0)."""
+    steps = [env.step(np.zeros(1)) for _ in range(round(seconds / 0.02))]
+    return np.array([float(t.observation["x_ref"]) for t in steps])
+
+
+def test_practice_holds_0_through_the_first_hold_then_draws_a_new_x_ref_each_hold():
+    env = twin.make_env("long_rod", seed=3, x_ref_m=PRACTICE, time_limit_s=float("inf"))
+    env.reset()
+    x_ref = practised_x_ref(env, 1.2)
+    holds = x_ref.reshape(6, 10)  # ten steps a hold; x_ref_k is the value after step k
+    assert (x_ref[:9] == 0).all()
+    assert all(len(set(hold[:-1])) == 1 for hold in holds[1:])  # constant within a hold
+    values = holds[1:, 0]
+    assert len(set(values)) == 5 and (np.abs(values) <= 0.1).all()
+    again = twin.make_env("long_rod", seed=3, x_ref_m=PRACTICE, time_limit_s=float("inf"))
+    again.reset()
+    np.testing.assert_array_equal(practised_x_ref(again, 1.2), x_ref)  # the seed's draws
+    other = twin.make_env("long_rod", seed=4, x_ref_m=PRACTICE, time_limit_s=float("inf"))
+    other.reset()
+    assert not np.array_equal(practised_x_ref(other, 1.2), x_ref)
+    env.reset()  # a restart swings up from rest at 0 again
+    assert (practised_x_ref(env, 0.18) == 0).all()
+
+
+def test_practice_goes_on_from_a_snapshot_as_it_would_have():
+    env = twin.make_env("long_rod", seed=1, x_ref_m=PRACTICE, time_limit_s=float("inf"))
+    env.reset()
+    practised_x_ref(env, 0.5)  # mid-hold
+    snapshot = get_env_state(env)
+    expected = practised_x_ref(env, 0.6)
+    restored = twin.make_env("long_rod", seed=9, x_ref_m=PRACTICE, time_limit_s=float("inf"))
+    restored.reset()
+    set_env_state(restored, snapshot)
+    np.testing.assert_array_equal(practised_x_ref(restored, 0.6), expected)
+    plain = twin.make_env("long_rod", time_limit_s=float("inf"))
+    plain.reset()
+    with pytest.raises(ValueError, match="saved with x_ref practice on and restored without"):
+        set_env_state(plain, snapshot)
+
+
+@pytest.mark.parametrize(
+    ("practice", "message"),
+    [
+        (dict(range_m=0.0), "x_ref practice needs a range > 0 m, got 0.0"),
+        (dict(range_m=0.1, hold_s=0.0), "x_ref practice needs a hold > 0 s, got 0.0"),
+        (dict(range_m=float("nan")), "x_ref practice needs a range > 0 m"),
+    ],
+)
+def test_a_practice_without_a_range_or_a_hold_is_refused(practice, message):
+    with pytest.raises(ValueError, match=message):
+        PracticeSteps(**practice)
+
+
+def test_a_practice_beyond_x_safe_is_refused():
+    with pytest.raises(ValueError, match=r"x_ref_m must lie within ±x_safe = ±0.17 m, got 0.2"):
+        twin.make_env("long_rod", x_ref_m=PracticeSteps(0.2))

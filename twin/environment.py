@@ -12,7 +12,7 @@ from twin.cli import InputError
 from twin.config import ControlConfig
 from twin.physics import RigPhysics
 from twin.task import SwingUp
-from twin.x_ref import XRefSchedule
+from twin.x_ref import PracticeSteps, XRefSchedule
 
 
 def make_physics(model: str | Path = "long_rod", **model_params: float) -> RigPhysics:
@@ -26,7 +26,7 @@ def make_env(
     seed: int | None = None,
     config: ControlConfig = ControlConfig(),
     time_limit_s: float = 20.0,
-    x_ref_m: float | XRefSchedule = 0.0,
+    x_ref_m: float | XRefSchedule | PracticeSteps = 0.0,
     randomize_initial_state: bool = False,
     model_params: dict[str, float] | None = None,
     stated_rod_length_m: float | None = None,
@@ -34,10 +34,10 @@ def make_env(
     """The swing-up environment at the control step T_s = 1/f_s (20 ms).
 
     ``time_limit_s=float("inf")`` gives the continuing mode of training on the rig: the episode
-    ends only at the hard shutdown |x| > x_max. ``x_ref_m`` is a constant or a schedule of
-    steps (twin.x_ref). With the ``rod`` observation the task states ``stated_rod_length_m``,
-    by default ``model``'s own: the length a user states for the weight's position, whatever
-    ``model_params`` make of the rig.
+    ends only at the hard shutdown |x| > x_max. ``x_ref_m`` is a constant, a schedule of
+    steps or random steps to train on (twin.x_ref). With the ``rod`` observation the task
+    states ``stated_rod_length_m``, by default ``model``'s own: the length a user states for
+    the weight's position, whatever ``model_params`` make of the rig.
     """
     physics = make_physics(model, **(model_params or {}))
     if config.observation == "rod" and stated_rod_length_m is None:

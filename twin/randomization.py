@@ -19,14 +19,23 @@ import numpy as np
 import twin
 from twin import boxes
 from twin.config import ControlConfig
+from twin.x_ref import PracticeSteps
 
 
 class RandomizedTwin:
-    """The continuing twin of ``model`` (seeded with ``seed``), its rig drawn from ``box`` at
-    every ``reset`` by a generator seeded with ``seed`` too."""
+    """The continuing twin of ``model`` (seeded with ``seed``, its task's x_ref ``x_ref_m``),
+    its rig drawn from ``box`` at every ``reset`` by a generator seeded with ``seed`` too."""
 
-    def __init__(self, model: str | Path, box: boxes.Box, seed: int, control: ControlConfig):
+    def __init__(
+        self,
+        model: str | Path,
+        box: boxes.Box,
+        seed: int,
+        control: ControlConfig,
+        x_ref_m: float | PracticeSteps = 0.0,
+    ):
         self.model, self.box, self.seed, self.control = model, box, seed, control
+        self.x_ref_m = x_ref_m
         self.rng = np.random.default_rng(seed)
         #: The rigs drawn: ``step``, the twin's steps before it, and its box values.
         self.draws: list[dict] = []
@@ -97,6 +106,7 @@ class RandomizedTwin:
             seed=self.seed,
             config=self.control,
             time_limit_s=float("inf"),
+            x_ref_m=self.x_ref_m,
             model_params=boxes.variant_params(self.model, values),
             stated_rod_length_m=values.get("rod_length_m"),
         )

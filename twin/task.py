@@ -15,8 +15,9 @@ Choices the report leaves open:
 - The action an agent stores is its own a_k, also when a safeguard overrides it: the
   safeguards belong to the environment (the report notes the agent learns to use them).
 - x_ref is a constant (``x_ref_m``, an attribute replay and the CAN learner set from
-  recorded frames) or a schedule (twin.x_ref.XRefSchedule), which sets x_ref_k at every step
-  from the episode's time k T_s.
+  recorded frames), a schedule (twin.x_ref.XRefSchedule), which sets x_ref_k at every step
+  from the episode's time k T_s, or random steps to train on (twin.x_ref.PracticeSteps),
+  drawn with the task's generator (so that the run's seed and checkpoints hold them).
 - The ``rod`` observation (``ControlConfig.observation``) adds the rod length l_stated the user
   states for the weight's position, (l_stated − l̄)/Δl with l̄ ± Δl the two positions
   (twin.models.ROD_POSITIONS_M): −1 short, +1 long. It is a setting of the DSP, not a
@@ -44,7 +45,7 @@ from twin.physics import RigPhysics
 from twin.reward import Region, StepInputs, step_reward
 from twin.safeguard import Safeguard, Safeguards
 from twin.sensors import Encoders
-from twin.x_ref import XRefSchedule
+from twin.x_ref import PracticeSteps, XRefSchedule
 
 #: The centre and half-span of the two rod positions: the ``rod`` feature's scale [m].
 _ROD_CENTRE_M = (ROD_POSITIONS_M[0] + ROD_POSITIONS_M[1]) / 2
@@ -78,13 +79,15 @@ class SwingUp(base.Task):
         self,
         config: ControlConfig = ControlConfig(),
         *,
-        x_ref_m: float | XRefSchedule = 0.0,
+        x_ref_m: float | XRefSchedule | PracticeSteps = 0.0,
         randomize_initial_state: bool = False,
         stated_rod_length_m: float | None = None,
         random=None,
     ):
         schedule = x_ref_m if isinstance(x_ref_m, XRefSchedule) else None
-        for value in schedule.x_m if schedule else (x_ref_m,):
+        practice = x_ref_m if isinstance(x_ref_m, PracticeSteps) else None
+        values = schedule.x_m if schedule else (practice.range_m,) if practice else (x_ref_m,)
+        for value in values:
             if not abs(value) <= config.x_safe_m:
                 raise InputError(
                     f"x_ref_m must lie within ±x_safe = ±{config.x_safe_m} m, got {value}"
@@ -95,7 +98,9 @@ class SwingUp(base.Task):
         self.config = config
         self.stated_rod_length_m = stated_rod_length_m
         self.x_ref_schedule = schedule
-        self.x_ref_m = schedule(0.0) if schedule else float(x_ref_m)
+        self.x_ref_practice = practice
+        self.x_ref_m = schedule(0.0) if schedule else 0.0 if practice else float(x_ref_m)
+        self.x_ref_next_s = math.inf  # when practice draws the next x_ref
         self.randomize_initial_state = randomize_initial_state
         self.encoders = Encoders(config.x_resolution_m, config.theta_resolution_rad)
         self.v_pll = PLL(config.pll_f0_hz, config.pll_d, config.dt_s)
@@ -125,6 +130,8 @@ class SwingUp(base.Task):
         self.last_reward, self.region = 0.0, Region.B
         if self.x_ref_schedule is not None:
             self.x_ref_m = self.x_ref_schedule(0.0)
+        if self.x_ref_practice is not None:
+            self.x_ref_m, self.x_ref_next_s = 0.0, self.x_ref_practice.hold_s
         super().initialize_episode(physics)
 
     def before_step(self, action, physics: RigPhysics) -> None:
@@ -158,6 +165,10 @@ class SwingUp(base.Task):
         if self.x_ref_schedule is not None:  # x_ref_{k+1} at t = (k+1) T_s; a step's time on
             k = round(physics.time() / self.config.dt_s)  # the grid holds despite rounding
             self.x_ref_m = self.x_ref_schedule(k * self.config.dt_s + 1e-9)
+        practice = self.x_ref_practice
+        if practice is not None and physics.time() >= self.x_ref_next_s - 1e-9:
+            self.x_ref_m = self.random.uniform(-practice.range_m, practice.range_m)
+            self.x_ref_next_s += practice.hold_s
 
     def features(self) -> np.ndarray:
         """The report's observation o_k (eq. obs_design), ω_max = ω_safe+; with the ``rod``
@@ -203,16 +214,26 @@ class SwingUp(base.Task):
         return self.last_reward
 
     def get_state(self) -> np.ndarray:
-        """Everything the task carries from step to step, for exact checkpoints."""
-        return np.array([float(operator.attrgetter(path)(self)) for path in _STATE])
+        """Everything the task carries from step to step, for exact checkpoints (with x_ref
+        practice also x_ref and when the next is drawn)."""
+        return np.array([float(operator.attrgetter(path)(self)) for path in self._state_paths])
 
     def set_state(self, state: np.ndarray) -> None:
         """Restore what ``get_state`` returned; flags and enums get their types back."""
-        for path, value in zip(_STATE, state, strict=True):
+        if len(state) != len(self._state_paths):
+            raise InputError(
+                f"a task state of {len(state)} values, this task has {len(self._state_paths)}: "
+                "was it saved with x_ref practice on and restored without, or the other way?"
+            )
+        for path, value in zip(self._state_paths, state, strict=True):
             owner_path, _, name = path.rpartition(".")
             owner = operator.attrgetter(owner_path)(self) if owner_path else self
             kind = type(getattr(owner, name))
             setattr(owner, name, kind(int(value)) if issubclass(kind, int) else float(value))
+
+    @property
+    def _state_paths(self) -> tuple[str, ...]:
+        return _STATE + (("x_ref_m", "x_ref_next_s") if self.x_ref_practice else ())
 
     def get_termination(self, physics: RigPhysics) -> float | None:
         """Discount 1 (truncation) at the hard shutdown |x| > x_max, else None (continue)."""

@@ -39,7 +39,14 @@ from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 from twin.can.faults import Faults
 from twin.can.link import CanSource, LinkConfig
-from twin.cli import STOPPED_STATUS, InputError, command_line, user_errors_reported
+from twin.cli import (
+    STOPPED_STATUS,
+    InputError,
+    command_line,
+    number,
+    positive,
+    user_errors_reported,
+)
 from twin.config import ControlConfig
 from twin.files import timestamped_output
 from twin.recipes import AGENT_SET_BY
@@ -76,6 +83,8 @@ TRAIN_OPTIONS = {
     "checkpoint_every_minutes": "checkpoint_every",
     "bring_down_after_upright_s": "bring_down_after",
     "randomize": "randomize",
+    "x_ref_practice_m": "x_ref_practice",
+    "x_ref_practice_hold_s": "x_ref_hold",
     "init_from": "init_from",
 }
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
@@ -156,6 +165,22 @@ def build_parser() -> argparse.ArgumentParser:
         "seeded by --seed; the draws go into metrics.jsonl and train.rrd (/rig); the "
         "noise-free trials stay on --model itself. With --link can the DSP emulator's twin "
         "is redrawn",
+    )
+    parser.add_argument(
+        "--x-ref-practice",
+        type=number(float, at_least=0),
+        default=defaults.x_ref_practice_m,
+        metavar="M",
+        help="train at x_ref stepped at random within ±M [m] (at most x_safe), a new one every "
+        "--x-ref-hold seconds after the first (0 while the pole swings up from rest), drawn "
+        "by the run's seed; 0: x_ref = 0 throughout, as the report (the trials stay at 0)",
+    )
+    parser.add_argument(
+        "--x-ref-hold",
+        type=positive(float),
+        default=defaults.x_ref_practice_hold_s,
+        metavar="S",
+        help="seconds each practice x_ref holds",
     )
     parser.add_argument(
         "--init-from",
@@ -247,6 +272,11 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
     options = {name: getattr(args, dest) for name, dest in TRAIN_OPTIONS.items()}
     config = TrainConfig(**options | {"model": str(args.model), "init_from": None})
     twin.models.load(config.model)
+    if config.x_ref_practice_m > control.x_safe_m:
+        raise InputError(
+            f"--x-ref-practice {config.x_ref_practice_m:g} m is beyond x_safe = "
+            f"{control.x_safe_m:g} m, where the position safeguard takes over"
+        )
     if config.randomize:
         boxes.box(config.randomize)
     prior = {}

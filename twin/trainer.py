@@ -38,6 +38,7 @@ from twin.files import write_text_atomically, written_atomically
 from twin.randomization import RandomizedTwin
 from twin.snapshot import get_env_state, load_state, save_state, set_env_state
 from twin.trial import PlantRestarts, run_trial, swing_up_time_s
+from twin.x_ref import PracticeSteps
 
 if typing.TYPE_CHECKING:
     import rerun.blueprint as rrb
@@ -62,6 +63,11 @@ class TrainConfig:
     #: A twin.boxes box: the rig redrawn from it at every restart (domain randomisation);
     #: None trains on the model itself.
     randomize: str | None = None
+    #: x_ref practice (twin.x_ref.PracticeSteps): the twin's x_ref stepped at random within
+    #: ±x_ref_practice_m every x_ref_practice_hold_s while training; 0: x_ref = 0 throughout,
+    #: as the report trains. The noise-free trials stay at x_ref = 0.
+    x_ref_practice_m: float = 0.0
+    x_ref_practice_hold_s: float = 5.0
     #: The checkpoint the agent starts from (twin.actors.actor_or_run_file): a prior, as on
     #: the rig from what the twin learned; None starts afresh.
     init_from: str | None = None
@@ -78,6 +84,17 @@ class TrainConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if not self.bring_down_after_upright_s >= 0:
             raise ValueError("bring_down_after_upright_s must be >= 0 (0 = never)")
+        if not self.x_ref_practice_m >= 0:
+            raise ValueError(
+                f"x_ref_practice_m must be >= 0 (0 = off), got {self.x_ref_practice_m}"
+            )
+        self.x_ref()  # a practice the task refuses is refused here
+
+    def x_ref(self) -> float | PracticeSteps:
+        """The training twin's x_ref: 0, or random steps (``x_ref_practice_m``)."""
+        if not self.x_ref_practice_m:
+            return 0.0
+        return PracticeSteps(self.x_ref_practice_m, self.x_ref_practice_hold_s)
 
 
 @dataclass(frozen=True)
@@ -91,11 +108,19 @@ class Step:
 
 
 def training_env(config: TrainConfig, control: ControlConfig):
-    """The twin a run trains on: continuing (no time limit), seeded with the run's seed; with
-    ``config.randomize`` a ``RandomizedTwin``, its rig drawn from that box at every reset."""
+    """The twin a run trains on: continuing (no time limit), seeded with the run's seed, its
+    x_ref the run's (``TrainConfig.x_ref``); with ``config.randomize`` a ``RandomizedTwin``,
+    its rig drawn from that box at every reset."""
     if config.randomize:
-        return RandomizedTwin(config.model, boxes.box(config.randomize), config.seed, control)
-    return twin.make_env(config.model, seed=config.seed, config=control, time_limit_s=float("inf"))
+        box = boxes.box(config.randomize)
+        return RandomizedTwin(config.model, box, config.seed, control, config.x_ref())
+    return twin.make_env(
+        config.model,
+        seed=config.seed,
+        config=control,
+        time_limit_s=float("inf"),
+        x_ref_m=config.x_ref(),
+    )
 
 
 def rig_draws(env) -> dict:

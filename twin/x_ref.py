@@ -1,8 +1,14 @@
-"""x_ref as a command over time: a schedule of steps, "t:x,t:x,…" at the command line.
+"""x_ref as a command over time: a schedule of steps, "t:x,t:x,…" at the command line; and
+random steps to train on.
 
 The report's x_ref is "specified externally" (section Observation Design); a schedule makes it
 a command at run time: x_ref(t) is the value of the last step at or before t, held until the
 next. The first step is at t = 0 (the value the trial starts with).
+
+The report trains at x_ref = 0 only, so its agents never see another x_ref and do not follow
+one (a 0.1 m step leaves them oscillating about 0). ``PracticeSteps`` is x_ref for training:
+0 while an episode's first hold lasts (the swing-up from rest, as every trial starts), then a
+new value every hold, drawn uniformly within ±range by the task's seeded generator.
 """
 
 from __future__ import annotations
@@ -58,6 +64,21 @@ class XRefSchedule:
         index = np.searchsorted(self.times_s, t_s, side="right") - 1
         values = np.asarray(self.x_m)[index]
         return float(values) if np.ndim(values) == 0 else values
+
+
+@dataclass(frozen=True)
+class PracticeSteps:
+    """Random x_ref steps for training: 0 for the first ``hold_s`` of each episode, then every
+    ``hold_s`` a value drawn uniformly from [−range_m, range_m] (twin.task.SwingUp draws it)."""
+
+    range_m: float
+    hold_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.range_m) and self.range_m > 0):
+            raise ValueError(f"x_ref practice needs a range > 0 m, got {self.range_m}")
+        if not (math.isfinite(self.hold_s) and self.hold_s > 0):
+            raise ValueError(f"x_ref practice needs a hold > 0 s, got {self.hold_s}")
 
 
 def schedule_argument(text: str) -> XRefSchedule:
