@@ -19,7 +19,10 @@ Besides the trainer's own final trial, the study reruns each finished agent's fi
 model, the median safeguard activations (position / ω) in the final trial and the share of
 agents that used none, the median RMS x error over the upright stretch and time to x_ref,
 and how many agents held the pole without the safeguards: does a controller need them? To
-train without them, pass ``--train-arg=--control=safeguards=false``.
+train without them, pass ``--train-arg=--control=safeguards=false``. A third rerun steps x_ref
+by 0.1 m (``X_REF_STEP``, 12 s into a 20 s trial, with the safeguards): the table counts the
+agents whose step settled to ±1 cm within 3 s with the pole kept up, and gives the median
+settling time of those whose step settled at all.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from twin import models, train
 from twin.cli import number, positive, user_errors_reported
 from twin.figures import save_figure
 from twin.files import LOGS_DIR, write_text_atomically
+from twin.x_ref import XRefSchedule
 
 DEFAULT_OUT = LOGS_DIR / "study"
 
@@ -103,20 +107,36 @@ def check_new_runs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
         train.new_run(train_parser, options)
 
 
+#: The x_ref step of the step trial: 0.1 m at 12 s, the pole up from hanging rest by then.
+X_REF_STEP = XRefSchedule((0.0, 12.0), (0.0, 0.1))
+X_REF_STEP_TRIAL_S = 20.0
+#: A step counts as followed when it settled to ±1 cm within this with the pole kept up.
+X_REF_STEP_SETTLED_S = 3.0
+
+
 def final_trials(run: Path) -> dict:
-    """The metrics of the run's final actor in a noise-free trial from hanging rest, with the
-    run's ControlConfig and trial length, with and without the safeguards."""
+    """The metrics of the run's final actor in noise-free trials from hanging rest with the
+    run's ControlConfig: of the run's trial length with and without the safeguards, and the
+    metrics of the step of the x_ref step trial (``X_REF_STEP``, with the safeguards; None if
+    the trial ended at the hard limit before the step)."""
     saved = train.read_config(run)
     control, config = saved["control"], saved["train"]
-    return {
+    actor = run / "actor.safetensors"
+    trials = {
         name: rollout(
-            run / "actor.safetensors",
+            actor,
             config.model,
             seconds=config.eval_seconds,
             control=dataclasses.replace(control, safeguards=on),
         )[1]
         for name, on in (("final_trial", True), ("final_trial_without_safeguards", False))
     }
+    guarded = dataclasses.replace(control, safeguards=True)
+    stepped = rollout(
+        actor, config.model, seconds=X_REF_STEP_TRIAL_S, x_ref_m=X_REF_STEP, control=guarded
+    )[1]
+    trials["x_ref_step"] = next(iter(stepped["x_ref_steps"]), None)
+    return trials
 
 
 def summarise(run: Path) -> dict:
@@ -147,12 +167,14 @@ def success_table(agents: list[dict]) -> list[dict]:
     """Per model: successes and the median swing-up of the trainer's final trials; from the
     study's reruns of the final actors (``final_trials``) the median safeguard activations,
     the share of agents that used none, the median RMS x error and time to x_ref, and the
-    agents that held without the safeguards."""
+    agents that held without the safeguards; from the x_ref step trials, the agents that
+    followed the step and the median settling time of those whose step settled."""
     table = []
     for model in dict.fromkeys(a["model"] for a in agents):
         runs = [a for a in agents if a["model"] == model]
         held_times = [a["swing_up_time_s"] for a in runs if a["held"]]
         finals = [a["final_trial"] for a in runs]
+        steps = [a["x_ref_step"] for a in runs]
         activations = {
             kind: [f["safeguards"][kind]["activations"] for f in finals]
             for kind in ("position", "angular_speed")
@@ -172,9 +194,21 @@ def success_table(agents: list[dict]) -> list[dict]:
                 "held_without_safeguards": sum(
                     a["final_trial_without_safeguards"]["held"] for a in runs
                 ),
+                "x_ref_steps_followed": sum(map(_followed, steps)),
+                "median_x_ref_step_settling_time_s": _median(
+                    [s["settling_time_s"] for s in steps if s is not None]
+                ),
             }
         )
     return table
+
+
+def _followed(step: dict | None) -> bool:
+    """Whether an x_ref step settled within ``X_REF_STEP_SETTLED_S`` with the pole kept up."""
+    if step is None:
+        return False
+    settled_s = step["settling_time_s"]
+    return step["pole_up"] and settled_s is not None and settled_s <= X_REF_STEP_SETTLED_S
 
 
 def _or_dash(value: float | None, scale: float = 1.0, digits: int = 2) -> str:
@@ -198,6 +232,8 @@ _COLUMNS = (
     ("RMS x [cm]", lambda row: _or_dash(row["median_rms_x_error_m"], 100, 1)),
     ("to x_ref [s]", lambda row: _or_dash(row["median_time_to_x_ref_s"])),
     ("held w/o guards", lambda row: str(row["held_without_safeguards"])),
+    ("step ≤3 s", lambda row: str(row["x_ref_steps_followed"])),
+    ("step [s]", lambda row: _or_dash(row["median_x_ref_step_settling_time_s"])),
 )
 
 
@@ -299,7 +335,8 @@ def main(argv: list[str] | None = None) -> dict:
         write_text_atomically(args.out / "study.json", json.dumps(study, indent=1))
         plot_convergence(agents, args.out / "convergence.png")
     print(table_text(study["table"]))
-    print("medians over each model's agents; guard x/ω, RMS x, to x_ref: the final actor's trial")
+    print("medians over each model's agents; guard x/ω, RMS x, to x_ref: the final actor's trial;")
+    print("step ≤3 s: agents whose 0.1 m x_ref step settled to ±1 cm within 3 s, pole up")
     return study
 
 

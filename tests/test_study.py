@@ -25,21 +25,26 @@ def final(position=0, angular_speed=0, rms=None, to_x_ref=None, held=True):
     }
 
 
-def agent(model, swing_up, held, trial, unguarded):
+def step(settling_time_s=None, pole_up=True):
+    return {"t_s": 12.0, "to_m": 0.1, "settling_time_s": settling_time_s, "pole_up": pole_up}
+
+
+def agent(model, swing_up, held, trial, unguarded, x_ref_step):
     return {
         "model": model,
         "swing_up_time_s": swing_up,
         "held": held,
         "final_trial": trial,
         "final_trial_without_safeguards": unguarded,
+        "x_ref_step": x_ref_step,
     }
 
 
 AGENTS = [
-    agent("long_rod", 3.0, True, final(1, 0, 0.01, 9.0), final(held=False)),
-    agent("long_rod", 5.0, True, final(0, 0, 0.03, None), final(held=True)),
-    agent("long_rod", 9.0, False, final(3, 2, 0.06, None), final(held=False)),
-    agent("short_rod", None, False, final(2, 1, None, None, held=False), final(held=False)),
+    agent("long_rod", 3.0, True, final(1, 0, 0.01, 9.0), final(held=False), step(2.5)),
+    agent("long_rod", 5.0, True, final(0, 0, 0.03, None), final(held=True), step(3.5)),
+    agent("long_rod", 9.0, False, final(3, 2, 0.06, None), final(held=False), step(1.0, False)),
+    agent("short_rod", None, False, final(2, 1, None, None, held=False), final(held=False), step()),
 ]
 
 
@@ -56,6 +61,8 @@ def test_the_table_has_medians_of_guards_tracking_and_the_unguarded_trials():
         "median_rms_x_error_m": 0.03,
         "median_time_to_x_ref_s": 9.0,  # of those that reached it
         "held_without_safeguards": 1,
+        "x_ref_steps_followed": 1,  # 3.5 s is too slow, and a pole that fell does not count
+        "median_x_ref_step_settling_time_s": 2.5,
     }
     assert short_rod["median_swing_up_time_s"] is None
     assert short_rod["median_rms_x_error_m"] is short_rod["median_time_to_x_ref_s"] is None
@@ -63,16 +70,26 @@ def test_the_table_has_medians_of_guards_tracking_and_the_unguarded_trials():
     json.dumps([long_rod, short_rod])  # study.json takes it as it is
 
 
+def test_a_step_trial_that_ended_before_its_step_is_a_step_not_followed():
+    ended = agent("short_rod", None, False, final(held=False), final(held=False), None)
+    (row,) = study.success_table([ended, {**ended, "x_ref_step": step(2.0)}])
+    assert row["x_ref_steps_followed"] == 1 and row["median_x_ref_step_settling_time_s"] == 2.0
+
+
 def test_the_printed_table_has_a_column_per_figure():
     header, long_rod, short_rod = study.table_text(study.success_table(AGENTS)).splitlines()
     assert header.split("  ")[0].strip() == "model"
     for name in ("swing-up [s]", "guard x/ω", "guard-free", "RMS x [cm]", "to x_ref [s]"):
         assert name in header
+    for name in ("step ≤3 s", "step [s]"):
+        assert name in header
     assert long_rod.split() == ["long_rod", "3", "3", "2", "4.00", "1.0/0.0", "33%", "3.0"] + [
         "9.00",
         "1",
+        "1",
+        "2.50",
     ]
-    assert short_rod.split()[4:] == ["-", "2.0/1.0", "0%", "-", "-", "0"]
+    assert short_rod.split()[4:] == ["-", "2.0/1.0", "0%", "-", "-", "0", "0", "-"]
     assert len({len(line) for line in (header, long_rod, short_rod)}) == 1  # aligned
 
 
@@ -94,6 +111,9 @@ def test_a_final_actor_is_rerun_with_and_without_the_safeguards(tmp_path):
     assert guarded["hard_limit_hits"] == 0
     assert all(v["activations"] == 0 for v in unguarded["safeguards"].values())
     assert unguarded["hard_limit_hits"] == 1  # without it the cart ends at the hard limit
+    x_ref_step = trials["x_ref_step"]
+    assert (x_ref_step["t_s"], x_ref_step["to_m"]) == (12.0, 0.1)
+    assert x_ref_step["settling_time_s"] is None  # an untrained actor follows no step
 
 
 def test_first_seed_moves_the_agents_seeds(tmp_path):
