@@ -21,7 +21,8 @@ def policy_and_control(
     policy: str | Path, model: str | Path, control: ControlConfig = ControlConfig()
 ) -> tuple[Policy, ControlConfig]:
     """``make_policy`` and ``control`` with the observation the policy takes: an actor's by its
-    inputs' width, the report's for the reference controllers."""
+    inputs' width (``control``'s if it has that width), the report's for the reference
+    controllers."""
     from eval.reference import REFERENCE_CONTROLLERS
 
     if str(policy) in REFERENCE_CONTROLLERS:
@@ -31,5 +32,5 @@ def policy_and_control(
         policy, also_allowed=f"; reference controllers: {', '.join(REFERENCE_CONTROLLERS)}"
     )
     actor = load_actor(path)
-    observation = observation_taken_by(path, actor.weights[0].shape[1])
+    observation = observation_taken_by(path, actor.weights[0].shape[1], control.observation)
     return actor, dataclasses.replace(control, observation=observation)

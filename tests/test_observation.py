@@ -1,5 +1,6 @@
 """The ``rod`` observation: the report's eight features and the rod length a user states for
-the weight's position, so that one policy can serve both positions (twin.task)."""
+the weight's position, so that one policy can serve both positions (twin.task); and the
+``integral`` observation: the eight and the integral of the position error while upright."""
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from eval.rollout import rollout
 from twin import boxes, train
 from twin.config import ControlConfig
 from twin.randomization import RandomizedTwin
+from twin.snapshot import get_env_state, set_env_state
 
 ROD = ControlConfig(observation="rod")
 
@@ -84,3 +86,59 @@ def test_evaluations_give_an_actor_the_observation_its_width_takes(rod_actor):
     assert metrics["seconds"] == pytest.approx(0.5)
     rig = boxes.draw(boxes.box("default"), "short_rod", np.random.default_rng(0))
     assert "held" in robustness.rig_trial(str(rod_actor), "short_rod", rig, 0.5)
+
+
+INTEGRAL = ControlConfig(observation="integral")
+
+
+def integral_feature_while_held(env, x_m: float, theta_rad: float, steps: int) -> list[float]:
+    """The ninth feature over ``steps`` steps from rest at (x, θ), the cart held (action 0)."""
+    env.reset()
+    env.physics.set_state(x_m, theta_rad)
+    task = env.task
+    task.x_measured_m, task.theta_measured_rad = task.encoders.measure(x_m, theta_rad)
+    task.v_pll.reset(task.x_measured_m)
+    task.omega_pll.reset(task.theta_measured_rad)
+    return [env.step(np.zeros(1)).observation["features"][8] for _ in range(steps)]
+
+
+def test_the_integral_feature_sums_the_position_error_while_upright_and_is_bounded():
+    env = twin.make_env("long_rod", config=INTEGRAL, time_limit_s=float("inf"))
+    assert features(env).shape == (9,) and features(env)[8] == 0.0  # hanging: no integral
+    first = integral_feature_while_held(env, 0.04, 0.0, 5)
+    per_step = 0.02 * (0.0 - 0.04) / INTEGRAL.integral_limit_m_s  # T_s (x_ref − x) / I_max
+    np.testing.assert_allclose(first, per_step * np.arange(1, 6), rtol=0.02)
+    saturated = integral_feature_while_held(env, -0.15, 0.0, 80)  # +0.003 m·s a step
+    assert max(saturated) == 1.0 and saturated[-1] == 1.0
+    assert integral_feature_while_held(env, 0.04, 1.0, 5) == [0.0] * 5  # beyond θ_thresh
+    integral_feature_while_held(env, 0.04, 0.0, 5)
+    snapshot = get_env_state(env)
+    expected = [env.step(np.zeros(1)).observation["features"][8] for _ in range(3)]
+    restored = twin.make_env("long_rod", config=INTEGRAL, time_limit_s=float("inf"))
+    restored.reset()
+    set_env_state(restored, snapshot)  # a checkpoint keeps the integral
+    assert [restored.step(np.zeros(1)).observation["features"][8] for _ in range(3)] == expected
+
+
+def test_an_integral_actor_is_told_from_a_rod_actor_by_its_run(tmp_path):
+    """Both take nine inputs: the run's config.json beside the actor, or the caller's
+    configuration, says which."""
+    run = tmp_path / "run"
+    train.main(
+        ["--model", "short_rod", "--minutes", "0.02", "--eval-seconds", "0.5", "--no-progress"]
+        + ["--control", "observation=integral", "--out", str(run)]
+    )
+    actor = run / "actor.safetensors"
+    assert policy_and_control(actor, "short_rod")[1].observation == "integral"
+    loose = tmp_path / "actor.safetensors"
+    loose.write_bytes(actor.read_bytes())  # no run beside it: the first nine-wide, rod
+    assert policy_and_control(loose, "short_rod")[1].observation == "rod"
+    assert policy_and_control(loose, "short_rod", INTEGRAL)[1].observation == "integral"
+    resumed = ["--init-from", str(loose), "--control", "observation=integral"]
+    assert new_obs_dim(resumed) == 9  # a prior of the integral observation fits it
+
+
+def new_obs_dim(argv: list[str]) -> int:
+    parser = train.build_parser()
+    args = train.parse_args(parser, [*argv, "--minutes", "0.01"])
+    return train.new_run(parser, args)[2].obs_dim

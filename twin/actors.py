@@ -9,6 +9,7 @@ policy's agent, the actor with the critic it learned beside (``eval.ship``), lie
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from twin.cli import InputError
@@ -63,22 +64,35 @@ def actor_or_run_file(source: str | Path) -> Path:
     return actor_file(source, also_allowed="; a run folder")
 
 
-def observation_taken_by(path: Path, obs_dim: int) -> str:
+def observation_taken_by(path: Path, obs_dim: int, preferred: str | None = None) -> str:
     """The twin's observation (``ControlConfig.observation``) an actor with ``obs_dim`` inputs
     takes; a checkpoint of another shape is the user's mistake, not a failure in the first
-    step."""
-    for name, width in OBSERVATIONS.items():
-        if width == obs_dim:
-            return name
+    step. Observations of the same width (``rod``, ``integral``) are told apart by
+    ``preferred`` (what the caller's run or configuration names), else by the ``config.json``
+    of the run folder the actor lies in, else the first of OBSERVATIONS is taken."""
+    fitting = [name for name, width in OBSERVATIONS.items() if width == obs_dim]
+    for candidate in (preferred, _run_observation(path)):
+        if candidate in fitting:
+            return candidate
+    if fitting:
+        return fitting[0]
     raise InputError(
         f"{path}: the actor takes {obs_dim} inputs; the twin's observations have "
         + ", ".join(f"{width} ({name})" for name, width in OBSERVATIONS.items())
     )
 
 
+def _run_observation(path: Path) -> str | None:
+    """The observation named in the ``config.json`` beside an actor file (a run's), if any."""
+    try:
+        return json.loads((Path(path).parent / "config.json").read_text())["control"]["observation"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def check_fits_the_twin(path: Path, obs_dim: int, observation: str = "report") -> None:
     """An actor with ``obs_dim`` inputs takes the twin's ``observation``, or the user erred."""
-    if observation_taken_by(path, obs_dim) != observation:
+    if observation_taken_by(path, obs_dim, observation) != observation:
         raise InputError(
             f"{path}: the actor takes {obs_dim} inputs, the {observation!r} observation has "
             f"{OBSERVATIONS[observation]} features"

@@ -13,8 +13,10 @@ from twin.reward import REWARDS
 
 #: What an agent can see, by name, and its width: ``report`` is the report's 8-vector
 #: o_k (eq. obs_design); ``rod`` is o_k and the rod length the user states for the weight's
-#: position (twin.task), so that one policy can serve both positions.
-OBSERVATIONS = {"report": 8, "rod": 9}
+#: position (twin.task), so that one policy can serve both positions; ``integral`` is o_k and
+#: the integral of x_ref − x over the upright stretch (twin.task), so that a policy can
+#: remove a steady offset from x_ref.
+OBSERVATIONS = {"report": 8, "rod": 9, "integral": 9}
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,8 @@ class ControlConfig:
     tracking_scale_m: float = 0.02
     # Not in the report: what the agent sees, by name (OBSERVATIONS); "report" is eq. obs_design.
     observation: str = "report"
+    # I_max, the bound of the ``integral`` observation's ∫ (x_ref − x) dt [m·s]: 2.5 cm for 2 s.
+    integral_limit_m_s: float = 0.05
     # Not in the report: False disables both safeguards (the hard limit |x| > x_max stays),
     # to see whether a controller needs them.
     safeguards: bool = True
@@ -69,7 +73,7 @@ class ControlConfig:
                     f"ControlConfig.{field.name} must be finite and >= 0, got {value!r}"
                 )
         positive = ("f_s_hz", "x_max_m", "v_max_m_s", "omega_safe_plus_rad_s", "pll_f0_hz")
-        for name in (*positive, "tracking_scale_m"):
+        for name in (*positive, "tracking_scale_m", "integral_limit_m_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"ControlConfig.{name} must be > 0")
         if not self.x_safe_m < self.x_max_m:

@@ -22,6 +22,11 @@ Choices the report leaves open:
   states for the weight's position, (l_stated − l̄)/Δl with l̄ ± Δl the two positions
   (twin.models.ROD_POSITIONS_M): −1 short, +1 long. It is a setting of the DSP, not a
   measurement; the rig's true length may differ from it (a box's ±5 %).
+- The ``integral`` observation adds I_k/I_max, I_k = clip(I_{k−1} + T_s (x_ref_k − x_k),
+  ±I_max) while the measured pole is within θ_thresh of upright (region A's band), and 0
+  outside it: the integral of the position error over the upright stretch, which lets a
+  policy act as a PI controller does on a steady offset; reset while swinging, so that it
+  does not wind up before the pole is caught.
 - Reaching |x| > x_max is the rig's hard shutdown: the episode ends as a truncation
   (discount 1), not a terminal state. A terminal value of 0 would exceed the value of hanging
   (region B, about -0.5 to -1), which would reward crashing into the limit.
@@ -101,6 +106,7 @@ class SwingUp(base.Task):
         self.x_ref_practice = practice
         self.x_ref_m = schedule(0.0) if schedule else 0.0 if practice else float(x_ref_m)
         self.x_ref_next_s = math.inf  # when practice draws the next x_ref
+        self.x_error_integral_m_s = 0.0  # I_k of the integral observation
         self.randomize_initial_state = randomize_initial_state
         self.encoders = Encoders(config.x_resolution_m, config.theta_resolution_rad)
         self.v_pll = PLL(config.pll_f0_hz, config.pll_d, config.dt_s)
@@ -128,6 +134,7 @@ class SwingUp(base.Task):
         self.v_star_applied_m_s = 0.0
         self.active_safeguard = Safeguard.NONE
         self.last_reward, self.region = 0.0, Region.B
+        self.x_error_integral_m_s = 0.0
         if self.x_ref_schedule is not None:
             self.x_ref_m = self.x_ref_schedule(0.0)
         if self.x_ref_practice is not None:
@@ -169,10 +176,21 @@ class SwingUp(base.Task):
         if practice is not None and physics.time() >= self.x_ref_next_s - 1e-9:
             self.x_ref_m = self.random.uniform(-practice.range_m, practice.range_m)
             self.x_ref_next_s += practice.hold_s
+        self._integrate_x_error()
+
+    def _integrate_x_error(self) -> None:
+        """I_k of the ``integral`` observation (module docstring), on the measurements of k."""
+        c = self.config
+        if abs(self.theta_measured_rad) >= c.theta_thresh_rad:
+            self.x_error_integral_m_s = 0.0
+            return
+        integral = self.x_error_integral_m_s + c.dt_s * (self.x_ref_m - self.x_measured_m)
+        limit = c.integral_limit_m_s
+        self.x_error_integral_m_s = min(max(integral, -limit), limit)
 
     def features(self) -> np.ndarray:
         """The report's observation o_k (eq. obs_design), ω_max = ω_safe+; with the ``rod``
-        observation the stated rod length after it."""
+        observation the stated rod length after it, with ``integral`` I_k/I_max."""
         c = self.config
         report = [
             self.x_measured_m / c.x_max_m,
@@ -188,6 +206,8 @@ class SwingUp(base.Task):
             return np.array(
                 [*report, (self.stated_rod_length_m - _ROD_CENTRE_M) / _ROD_HALF_SPAN_M]
             )
+        if c.observation == "integral":
+            return np.array([*report, self.x_error_integral_m_s / c.integral_limit_m_s])
         return np.array(report)
 
     def get_observation(self, physics: RigPhysics) -> collections.OrderedDict:
@@ -223,7 +243,8 @@ class SwingUp(base.Task):
         if len(state) != len(self._state_paths):
             raise InputError(
                 f"a task state of {len(state)} values, this task has {len(self._state_paths)}: "
-                "was it saved with x_ref practice on and restored without, or the other way?"
+                "was it saved with x_ref practice or the integral observation, and restored "
+                "without, or the other way?"
             )
         for path, value in zip(self._state_paths, state, strict=True):
             owner_path, _, name = path.rpartition(".")
@@ -233,7 +254,9 @@ class SwingUp(base.Task):
 
     @property
     def _state_paths(self) -> tuple[str, ...]:
-        return _STATE + (("x_ref_m", "x_ref_next_s") if self.x_ref_practice else ())
+        practice = ("x_ref_m", "x_ref_next_s") if self.x_ref_practice else ()
+        integral = ("x_error_integral_m_s",) if self.config.observation == "integral" else ()
+        return _STATE + practice + integral
 
     def get_termination(self, physics: RigPhysics) -> float | None:
         """Discount 1 (truncation) at the hard shutdown |x| > x_max, else None (continue)."""

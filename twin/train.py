@@ -298,7 +298,7 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
     if control.observation != "report":
         raise InputError(
             f"--link can carries the report's observation only, not {control.observation!r}: "
-            "the DSP's frames have no stated rod length (twin/can/README.md)"
+            "the DSP's step frames carry its eight features, no ninth (twin/can/README.md)"
         )
     link = LinkConfig(
         dsp=DSPConfig(**dict(args.dsp)),
