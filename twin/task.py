@@ -235,7 +235,7 @@ class SwingUp(base.Task):
 
     def get_state(self) -> np.ndarray:
         """Everything the task carries from step to step, for exact checkpoints (with x_ref
-        practice also x_ref and when the next is drawn)."""
+        practice also x_ref and when the next is drawn, with the integral observation I_k)."""
         return np.array([float(operator.attrgetter(path)(self)) for path in self._state_paths])
 
     def set_state(self, state: np.ndarray) -> None:
