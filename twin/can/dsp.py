@@ -32,6 +32,7 @@ these machines under load, and getrusage counts in scheduler ticks.)
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 import math
@@ -317,11 +318,12 @@ class DSP:
 
     def _send_step_frames(self, frames: tuple[tuple[str, dict], ...]) -> None:
         """The frames of step k, each ``step_frame_copies`` times, all of them once before
-        any again: copies apart are less likely to be lost together."""
+        any again: copies apart are less likely to be lost together. Each is encoded once;
+        every copy is its own message, as the bus stamps each with its time."""
         header = self._header()
-        for _ in range(self.config.step_frame_copies):
-            for name, signals in frames:
-                self.bus.send(protocol.encode(name, header | signals))
+        encoded = [protocol.encode(name, header | signals) for name, signals in frames]
+        for frame in encoded * self.config.step_frame_copies:
+            self.bus.send(copy.copy(frame))
 
     def _send_state(self, observation) -> None:
         x_m, theta_rad = observation["measured"]
