@@ -88,7 +88,7 @@ class TrainConfig:
             raise ValueError(
                 f"x_ref_practice_m must be >= 0 (0 = off), got {self.x_ref_practice_m}"
             )
-        self.x_ref()  # a practice the task refuses is refused here
+        self.x_ref()  # PracticeSteps refuses a hold <= 0 (x_safe: twin.train, the task)
 
     def x_ref(self) -> float | PracticeSteps:
         """The training twin's x_ref: 0, or random steps (``x_ref_practice_m``)."""

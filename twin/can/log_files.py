@@ -182,11 +182,12 @@ class TextFile(LogFile):
     def truncation(self, frames_read, last_s, held, failed, whole):
         last = self.lines.last_line
         evidence, partial = [], 0
-        half_byte = self.path.suffix.lower() == ".asc" and _ends_in_half_byte(last)
+        asc = self.path.suffix.lower() == ".asc"
+        half_byte = asc and _ends_in_half_byte(last)
         if last is not None and (half_byte or not _whole_line(last, held, failed, whole)):
             partial, held = len(last.encode()), []
             evidence.append(f"its last line is half written ({partial} bytes)")
-        if self.path.suffix.lower() == ".asc" and not self._ends_trigger_block():
+        if asc and not self._ends_trigger_block():
             evidence.append("it has no closing 'End TriggerBlock'")
         return (Truncation(tuple(evidence), partial_bytes=partial) if evidence else None), held
 
