@@ -29,20 +29,10 @@ from twin.actors import AGENTS_SUBDIR, POLICIES_DIR
 from twin.cli import InputError, user_errors_reported
 from twin.config import ControlConfig
 from twin.files import write_text_atomically, written_atomically
-from twin.train import TrainConfig
+from twin.train import TRAIN_OPTIONS, TrainConfig
 
 #: TrainConfig fields and the twin.train options that set them.
-_OPTIONS = {
-    "model": "--model",
-    "minutes": "--minutes",
-    "seed": "--seed",
-    "eval_every_minutes": "--eval-every",
-    "eval_seconds": "--eval-seconds",
-    "checkpoint_every_minutes": "--checkpoint-every",
-    "bring_down_after_upright_s": "--bring-down-after",
-    "randomize": "--randomize",
-    "init_from": "--init-from",
-}
+_OPTIONS = {field: "--" + dest.replace("_", "-") for field, dest in TRAIN_OPTIONS.items()}
 #: What a finished run folder holds that shipping needs (``python -m twin.train`` writes them).
 RUN_FILES = ("config.json", "actor.safetensors", "agent.safetensors")
 
@@ -64,7 +54,7 @@ def train_command(config: dict) -> str:
     for field, value in sorted(config["agent"].items()):
         if field not in recipes.AGENT_SET_BY and value != agent_defaults[field]:
             words += ["--agent", f"{field}={json.dumps(value)}"]
-    control_defaults = dataclasses.asdict(ControlConfig())
+    control_defaults = dataclasses.asdict(ControlConfig()) | recipes.NAMED[recipe]["control"]
     for field, value in sorted(config.get("control", {}).items()):
         if field != "gamma" and value != control_defaults[field]:  # γ follows the agent's
             words += ["--control", f"{field}={value}"]

@@ -80,7 +80,7 @@ FIRST_SEED = 100
 def suggest(trial) -> recipes.Recipe:
     """The recipe an Optuna trial (or ``optuna.trial.FixedTrial`` of a trial's params) draws
     from ``SPACE``."""
-    recipe: recipes.Recipe = {"train": {}, "agent": {}}
+    recipe: recipes.Recipe = {"train": {}, "agent": {}, "control": {}}
     for section, name, *bounds in SPACE:
         if len(bounds) == 1:
             value = trial.suggest_categorical(name, bounds[0])

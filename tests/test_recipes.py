@@ -40,11 +40,11 @@ def test_a_recipe_sets_the_runs_defaults_and_the_options_override_them(tmp_path)
 def test_each_named_recipe_is_a_recipe_and_sets_the_runs_defaults(name):
     recipe = recipes.NAMED[name]
     assert recipes.checked(recipe, name) == recipe
-    config, agent, _ = configs_of(["--config", name])
-    for field, value in recipe["agent"].items():
-        assert getattr(agent, field) == value
-    for field, value in recipe["train"].items():
-        assert getattr(config, field) == value
+    parser = train.build_parser()
+    control, config, agent, _ = train.new_run(parser, train.parse_args(parser, ["--config", name]))
+    for section, made in {"control": control, "train": config, "agent": agent}.items():
+        for field, value in recipe[section].items():
+            assert getattr(made, field) == value
 
 
 def test_the_report_recipe_is_the_reports_table_and_30_minutes():
@@ -67,6 +67,19 @@ def test_fine_tuning_scales_the_recipes_learning_rates_and_the_command_line_wins
     assert (agent.updates_per_step, agent.ou_sigma_init) == (3, train.FINE_TUNING_SIGMA_INIT)
     _, agent, _ = configs_of([*prior, "--agent", "actor_lr_init=5e-4"])
     assert agent.actor_lr_init == 5e-4
+
+
+def test_a_recipes_control_fields_set_the_runs_and_the_options_override_them(tmp_path):
+    path = tmp_path / "recipe.json"
+    control = {"reward": "guarded_tracking", "observation": "integral"}
+    recipes.write(path, {"control": control, "agent": {"gamma": 0.98}})
+    parser = train.build_parser()
+    run = train.new_run(parser, train.parse_args(parser, ["--config", str(path)]))
+    assert run[0] == ControlConfig(reward="guarded_tracking", observation="integral", gamma=0.98)
+    assert run[2].obs_dim == 9  # the agent's input follows the recipe's observation
+    options = ["--config", str(path), "--control", "reward=tracking"]
+    assert train.new_run(parser, train.parse_args(parser, options))[0].reward == "tracking"
+    assert train.new_run(parser, train.parse_args(parser, []))[0] == ControlConfig()
 
 
 def test_a_recipes_gamma_is_the_rewards(tmp_path):
@@ -92,8 +105,10 @@ def test_a_recipe_is_written_whole_with_only_its_sections_that_set_fields(tmp_pa
     ("text", "message"),
     [
         ("{", "is not a recipe (JSON)"),
-        ("[1]", "a recipe is a JSON object with sections train, agent"),
-        ('{"control": {}}', "unknown section 'control'; allowed: train, agent"),
+        ("[1]", "a recipe is a JSON object with sections train, agent, control"),
+        ('{"plant": {}}', "unknown section 'plant'; allowed: train, agent, control"),
+        ('{"control": {"gamma": 0.9}}', "ControlConfig.gamma is set by --agent gamma"),
+        ('{"control": {"reward": 1}}', "control: ControlConfig.reward must be str, got 1"),
         ('{"agent": 3}', "section 'agent' must be an object of fields"),
         ('{"agent": {"tau": 1}}', "agent: unknown DDPGConfig field 'tau'; allowed: action_dim"),
         ('{"agent": {"seed": 1}}', "agent: DDPGConfig.seed is set by --seed, not by"),

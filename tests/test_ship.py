@@ -51,7 +51,9 @@ def test_a_run_of_a_named_recipe_is_named_by_it_and_parses_back():
 
 def test_command_parses_back_to_the_same_config():
     train_config = train.TrainConfig(model="short_rod", seed=2, minutes=12.5)
-    train_config = dataclasses.replace(train_config, bring_down_after_upright_s=0.0)
+    train_config = dataclasses.replace(
+        train_config, bring_down_after_upright_s=0.0, x_ref_practice_m=0.05
+    )
     agent_config = DDPGConfig(seed=2, actor_output_bound=None, huber_critic_loss=True)
     words = shlex.split(train_command(config_json(train_config, agent_config)))
     assert words[:3] == ["python", "-m", "twin.train"]
@@ -59,6 +61,7 @@ def test_command_parses_back_to_the_same_config():
     args = train.parse_args(parser, words[3:])
     assert args.config == "report" and args.recipe_agent == {}
     assert (args.model, args.seed, args.minutes, args.bring_down_after) == ("short_rod", 2, 12.5, 0)
+    assert args.x_ref_practice == 0.05
     assert dict(args.agent) == {"actor_output_bound": None, "huber_critic_loss": True}
 
 

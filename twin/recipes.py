@@ -1,9 +1,10 @@
 """A training recipe, by name or in a file: ``python -m twin.train --config NAME_OR_FILE``.
 
 The named recipes are ``NAMED``; ``DEFAULT`` is the one a run takes when it names none. A
-FILE is a JSON object with up to two sections named as in a run's ``config.json``: ``train``
-(fields of twin.trainer.TrainConfig) and ``agent`` (fields of agents.DDPGConfig), each holding
-only the fields it sets, e.g. ``{"agent": {"updates_per_step": 4}, "train": {"minutes": 5}}``.
+FILE is a JSON object with up to three sections named as in a run's ``config.json``: ``train``
+(fields of twin.trainer.TrainConfig), ``agent`` (fields of agents.DDPGConfig) and ``control``
+(fields of twin.ControlConfig: the reward, the observation), each holding only the fields it
+sets, e.g. ``{"agent": {"updates_per_step": 4}, "train": {"minutes": 5}}``.
 Its values are the run's defaults, beneath the command line's options. Values have the
 field's type, as ``--agent FIELD=VALUE`` checks them (twin.overrides); the agent's fields that
 the trainer sets (total_steps, seed, dt_s) are refused. eval.tune writes its best
@@ -19,11 +20,12 @@ from pathlib import Path
 from agents.config import DDPGConfig
 from twin import overrides
 from twin.cli import InputError
+from twin.config import ControlConfig
 from twin.files import write_text_atomically
 from twin.trainer import TrainConfig
 
 #: The sections of a recipe and the configuration each sets fields of.
-SECTIONS = {"train": TrainConfig, "agent": DDPGConfig}
+SECTIONS = {"train": TrainConfig, "agent": DDPGConfig, "control": ControlConfig}
 #: Fields of the agent that the trainer sets itself, and what sets them: an override of one
 #: (a recipe's, twin.train's --agent) would be silently replaced.
 AGENT_SET_BY = {
@@ -32,7 +34,9 @@ AGENT_SET_BY = {
     "dt_s": "the control period (ControlConfig.dt_s)",
     "obs_dim": "--control observation (ControlConfig.obs_dim)",
 }
-SET_BY = {"agent": AGENT_SET_BY}
+#: The reward's γ (its scale 1 - γ) is the agent's discount.
+CONTROL_SET_BY = {"gamma": "--agent gamma=VALUE (the reward's γ is the agent's)"}
+SET_BY = {"agent": AGENT_SET_BY, "control": CONTROL_SET_BY}
 Recipe = dict[str, dict[str, object]]
 
 #: Recipes by name. ``report``: the report's Tab. symbollist as DDPGConfig and TrainConfig hold
@@ -43,8 +47,8 @@ Recipe = dict[str, dict[str, object]]
 #: holds on rigs that are not the model. γ = 0.95's horizon (0.4 s) does not see a swing-up
 #: through; with 0.98 (1 s) the randomised agents swing up faster (README, "Robustness").
 NAMED: dict[str, Recipe] = {
-    "report": {"train": {}, "agent": {}},
-    "robust": {"train": {"randomize": "default"}, "agent": {"gamma": 0.98}},
+    "report": {"train": {}, "agent": {}, "control": {}},
+    "robust": {"train": {"randomize": "default"}, "agent": {"gamma": 0.98}, "control": {}},
 }
 #: The recipe of a run that names none.
 DEFAULT = "report"

@@ -49,7 +49,7 @@ from twin.cli import (
 )
 from twin.config import ControlConfig
 from twin.files import timestamped_output
-from twin.recipes import AGENT_SET_BY
+from twin.recipes import AGENT_SET_BY, CONTROL_SET_BY
 from twin.trainer import (
     DirectSource,
     StepSource,
@@ -88,8 +88,6 @@ TRAIN_OPTIONS = {
     "init_from": "init_from",
 }
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
-#: The reward's γ (its scale 1 - γ) is the agent's discount.
-CONTROL_SET_BY = {"gamma": "--agent gamma=VALUE (the reward's γ is the agent's)"}
 EPILOG = f"""exit status:
   0  the run is done
   2  a mistake in the command or in a file it names (one line "error: ...")
@@ -124,9 +122,10 @@ def build_parser() -> argparse.ArgumentParser:
         default=recipes.DEFAULT,
         metavar="RECIPE",
         help=f"the recipe (twin/recipes.py): a named one ({', '.join(recipes.NAMED)}; default "
-        f"{recipes.DEFAULT}) or a file: JSON with sections train (TrainConfig fields) and agent "
-        '(DDPGConfig fields) holding the fields they set, e.g. {"agent": {"updates_per_step": '
-        "4}}; its values are defaults beneath these options (eval.tune writes one)",
+        f"{recipes.DEFAULT}) or a file: JSON with sections train (TrainConfig fields), agent "
+        "(DDPGConfig fields) and control (ControlConfig fields) holding the fields they set, "
+        'e.g. {"agent": {"updates_per_step": 4}}; its values are defaults beneath these '
+        "options (eval.tune writes one)",
     )
     parser.add_argument(
         "--resume",
@@ -219,9 +218,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def control_config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> ControlConfig:
-    """A new run's ControlConfig: the report's, with ``--control`` overrides and the agent's γ;
-    a field out of range (an unknown reward) is ``parser``'s error."""
-    fields = dict(args.control)
+    """A new run's ControlConfig: the report's, with the recipe's fields, ``--control``
+    overrides and the agent's γ; a field out of range (an unknown reward) is ``parser``'s
+    error."""
+    fields = args.recipe_control | dict(args.control)
     agent_fields = args.recipe_agent | dict(args.agent)
     if "gamma" in agent_fields:
         fields["gamma"] = agent_fields["gamma"]
@@ -234,7 +234,8 @@ def control_config(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
 def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace:
     """The options of a run, with the recipe's (``--config``) values as defaults beneath the
     command line's; its agent fields in ``recipe_agent``, beneath ``--agent``'s and a prior's
-    (``fine_tuning_defaults``). InputError for a bad file."""
+    (``fine_tuning_defaults``), its control fields in ``recipe_control``, beneath
+    ``--control``'s. InputError for a bad file."""
     args = parser.parse_args(argv)
     if args.resume is not None:
         return args
@@ -243,6 +244,7 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None) -> argpa
     parser.set_defaults(**defaults)
     args = parser.parse_args(argv)
     args.recipe_agent = recipe["agent"]
+    args.recipe_control = recipe["control"]
     return args
 
 
