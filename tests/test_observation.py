@@ -2,6 +2,8 @@
 the weight's position, so that one policy can serve both positions (twin.task); and the
 ``integral`` observation: the eight and the integral of the position error while upright."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -142,3 +144,16 @@ def new_obs_dim(argv: list[str]) -> int:
     parser = train.build_parser()
     args = train.parse_args(parser, [*argv, "--minutes", "0.01"])
     return train.new_run(parser, args)[2].obs_dim
+
+
+def test_with_a_band_the_integral_holds_while_the_error_exceeds_it():
+    banded = dataclasses.replace(INTEGRAL, integral_band_m=0.03)
+    env = twin.make_env("long_rod", config=banded, time_limit_s=float("inf"))
+    assert integral_feature_while_held(env, 0.04, 0.0, 5) == [0.0] * 5  # 4 cm: beyond it
+    near = integral_feature_while_held(env, 0.02, 0.0, 5)
+    per_step = 0.02 * (0.0 - 0.02) / banded.integral_limit_m_s
+    np.testing.assert_allclose(near, per_step * np.arange(1, 6), rtol=0.02)
+    env.physics.set_state(0.05, 0.0)
+    held = [env.step(np.zeros(1)).observation["features"][8] for _ in range(5)]
+    assert held[-1] == held[1]
+    assert min(abs(held[1] - near[-1]), abs(held[1] - near[-1] - per_step)) < 1e-9

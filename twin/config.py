@@ -49,6 +49,10 @@ class ControlConfig:
     observation: str = "report"
     # I_max, the bound of the ``integral`` observation's ∫ (x_ref − x) dt [m·s]: 2.5 cm for 2 s.
     integral_limit_m_s: float = 0.05
+    # The ``integral`` observation's band: I integrates only while |x_ref − x| ≤ this [m], and
+    # holds outside it (conditional integration), so that a step of x_ref does not wind it up;
+    # 0: at any error.
+    integral_band_m: float = 0.0
     # Not in the report: False disables both safeguards (the hard limit |x| > x_max stays),
     # to see whether a controller needs them.
     safeguards: bool = True

@@ -26,7 +26,9 @@ Choices the report leaves open:
   ±I_max) while the measured pole is within θ_thresh of upright (region A's band), and 0
   outside it: the integral of the position error over the upright stretch, which lets a
   policy act as a PI controller does on a steady offset; reset while swinging, so that it
-  does not wind up before the pole is caught.
+  does not wind up before the pole is caught. With a band (``integral_band_m`` > 0) I_k
+  holds while |x_ref_k − x_k| exceeds it, as a PI controller's conditional integration: the
+  transient of an x_ref step does not wind it up, only the offset left near x_ref counts.
 - Reaching |x| > x_max is the rig's hard shutdown: the episode ends as a truncation
   (discount 1), not a terminal state. A terminal value of 0 would exceed the value of hanging
   (region B, about -0.5 to -1), which would reward crashing into the limit.
@@ -184,7 +186,10 @@ class SwingUp(base.Task):
         if abs(self.theta_measured_rad) >= c.theta_thresh_rad:
             self.x_error_integral_m_s = 0.0
             return
-        integral = self.x_error_integral_m_s + c.dt_s * (self.x_ref_m - self.x_measured_m)
+        error_m = self.x_ref_m - self.x_measured_m
+        if c.integral_band_m > 0 and abs(error_m) > c.integral_band_m:
+            return
+        integral = self.x_error_integral_m_s + c.dt_s * error_m
         limit = c.integral_limit_m_s
         self.x_error_integral_m_s = min(max(integral, -limit), limit)
 
