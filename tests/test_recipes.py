@@ -122,3 +122,12 @@ def test_a_bad_recipe_is_named_with_what_is_wrong(tmp_path, text, message):
     with pytest.raises(InputError, match="recipe.json") as error:
         recipes.read(path)
     assert message in str(error.value)
+
+
+def test_the_tracking_recipe_is_the_robust_one_with_the_studied_control_options():
+    parser = train.build_parser()
+    studied = ["--config", "robust", "--control", "reward=guarded_tracking"]
+    studied += ["--x-ref-practice", "0.1", "--control", "observation=integral"]
+    named = train.new_run(parser, train.parse_args(parser, ["--config", "tracking"]))
+    assert named == train.new_run(parser, train.parse_args(parser, studied))
+    assert named[2].obs_dim == 9

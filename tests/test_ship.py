@@ -117,3 +117,11 @@ def test_a_shipped_policy_brings_its_critic_to_fine_tuning_and_its_card_other_ro
     _, _, agent_config, _ = train.new_run(train.build_parser(), args)
     assert agent_config.critic_warmup_steps == 0  # the critic came with it
     assert agent_config.critic_lr_init == pytest.approx(DDPGConfig().critic_lr_init * 0.1)
+
+
+def test_a_tracking_run_is_named_by_its_recipe_and_parses_back():
+    parser = train.build_parser()
+    args = train.parse_args(parser, ["--config", "tracking", "--seed", "5"])
+    control, train_config, agent_config, _ = train.new_run(parser, args)
+    command = train_command(config_json(train_config, agent_config, control))
+    assert command == "python -m twin.train --config tracking --model long_rod --seed 5"

@@ -46,9 +46,18 @@ Recipe = dict[str, dict[str, object]]
 #: γ = 0.98 (the agent's and the reward's): the recipe of the shipped long-rod policy, which
 #: holds on rigs that are not the model. γ = 0.95's horizon (0.4 s) does not see a swing-up
 #: through; with 0.98 (1 s) the randomised agents swing up faster (README, "Robustness").
+#: ``tracking``: the robust one for the report's outlook on control quality (issue 13): the
+#: ``guarded_tracking`` reward (a steep position term near x_ref, a cost on every step a
+#: safeguard acts), the ``integral`` observation (∫ (x_ref − x) dt while upright) and x_ref
+#: practised at random steps within ±0.1 m (README, "Reward options, safeguards and x_ref").
 NAMED: dict[str, Recipe] = {
     "report": {"train": {}, "agent": {}, "control": {}},
     "robust": {"train": {"randomize": "default"}, "agent": {"gamma": 0.98}, "control": {}},
+    "tracking": {
+        "train": {"randomize": "default", "x_ref_practice_m": 0.1},
+        "agent": {"gamma": 0.98},
+        "control": {"reward": "guarded_tracking", "observation": "integral"},
+    },
 }
 #: The recipe of a run that names none.
 DEFAULT = "report"
