@@ -24,6 +24,7 @@ from agents import checkpoint
 from agents.config import DDPGConfig
 from eval.reference import REFERENCE_CONTROLLERS
 from eval.rollout import rollout
+from eval.study import final_trials
 from twin import recipes
 from twin.actors import AGENTS_SUBDIR, POLICIES_DIR
 from twin.cli import InputError, user_errors_reported
@@ -106,10 +107,12 @@ def policy_name(text: str) -> str:
 
 def ship(run: Path, name: str, seconds: float = 20.0, also_on: tuple[str, ...] = ()) -> dict:
     """Ship the run's actor and agent as ``name``, with a card: how it was made, and its
-    rollout on the run's model (and on each of ``also_on``: a policy for several rigs)."""
+    rollout on the run's model (and on each of ``also_on``: a policy for several rigs), its
+    trial without the safeguards and its x_ref step (eval.study's final trials)."""
     config = run_config(run)
     # The rollouts first: an actor that does not load or run is not shipped.
     _, metrics = rollout(run / "actor.safetensors", config["train"]["model"], seconds=seconds)
+    trials = final_trials(run)
     also = {
         model: rollout(run / "actor.safetensors", model, seconds=seconds)[1] for model in also_on
     }
@@ -129,7 +132,10 @@ def ship(run: Path, name: str, seconds: float = 20.0, also_on: tuple[str, ...] =
         "evaluation": f"python -m eval.rollout --policy {name} --model "
         f"{config['train']['model']} --seconds {seconds:g}",
         "metrics": metrics,
+        "metrics_without_safeguards": trials["final_trial_without_safeguards"],
+        "x_ref_step": trials["x_ref_step"],
         **({"metrics_also_on": also} if also else {}),
+        "control": config["control"],
         "agent": f"models/policies/{AGENTS_SUBDIR}/{name}.safetensors",
     }
     write_text_atomically(POLICIES_DIR / f"{name}.json", json.dumps(card, indent=1) + "\n")

@@ -10,6 +10,7 @@ import pytest
 from agents.checkpoint import CheckpointError
 from agents.config import DDPGConfig
 from eval import ship
+from eval.policies import policy_and_control
 from eval.ship import train_command
 from twin import actors, train
 from twin.config import ControlConfig
@@ -125,3 +126,20 @@ def test_a_tracking_run_is_named_by_its_recipe_and_parses_back():
     control, train_config, agent_config, _ = train.new_run(parser, args)
     command = train_command(config_json(train_config, agent_config, control))
     assert command == "python -m twin.train --config tracking --model long_rod --seed 5"
+
+
+def test_a_shipped_integral_policy_is_given_its_observation_by_its_card(tmp_path, monkeypatch):
+    policies = tmp_path / "policies"
+    monkeypatch.setattr(ship, "POLICIES_DIR", policies)
+    monkeypatch.setattr(actors, "POLICIES_DIR", policies)
+    run = tmp_path / "run"
+    short = ["--minutes", "0.05", "--eval-seconds", "1", "--no-progress"]
+    integral = ["--control", "observation=integral"]
+    train.main(["--model", "short_rod", "--seed", "1", "--out", str(run), *short, *integral])
+    card = ship.ship(run, "tiny", seconds=1.0)
+    assert card["control"]["observation"] == "integral"
+    assert card["metrics_without_safeguards"]["seconds"] <= 1.0
+    assert card["x_ref_step"] is None or card["x_ref_step"]["to_m"] == 0.1
+    assert policy_and_control("tiny", "short_rod")[1].observation == "integral"
+    (policies / "tiny.json").unlink()  # without the card, the first of the nine-wide
+    assert policy_and_control("tiny", "short_rod")[1].observation == "rod"

@@ -83,11 +83,15 @@ def observation_taken_by(path: Path, obs_dim: int, preferred: str | None = None)
 
 
 def _run_observation(path: Path) -> str | None:
-    """The observation named in the ``config.json`` beside an actor file (a run's), if any."""
-    try:
-        return json.loads((Path(path).parent / "config.json").read_text())["control"]["observation"]
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
+    """The observation named in the ``config.json`` beside an actor file (a run's), else in
+    the card of a shipped one (``<name>.json``, eval.ship), if any."""
+    path = Path(path)
+    for described_by in (path.parent / "config.json", path.with_suffix(".json")):
+        try:
+            return json.loads(described_by.read_text())["control"]["observation"]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return None
 
 
 def check_fits_the_twin(path: Path, obs_dim: int, observation: str = "report") -> None:
