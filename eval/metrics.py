@@ -4,8 +4,8 @@ x_ref is the trial's own series (``Trial.x_ref_m``: a constant, or a schedule's 
 
 - ``swing_up_time_s``, ``held``: see ``twin.trial.swing_up_time_s`` (|θ| < 0.2 rad from then on
   for 10 s, or to the end of the trial; held if the 10 s were reached).
-- ``time_to_x_ref_s``: the first instant at or after the swing-up from which |x − x_ref| ≤ 2 cm
-  for the rest of the trial; None if there is none (or no swing-up).
+- ``time_to_x_ref_s``: the first instant at or after the swing-up from which |x − x_ref| ≤ 1 cm
+  (issue 13's band) for the rest of the trial; None if there is none (or no swing-up).
 - ``rms_x_error_m``, ``rms_theta_rad``: RMS of x − x_ref and of θ over the upright stretch that
   starts at the swing-up (while held); None without a swing-up.
 - ``safeguards``: per safeguard, how often it switched on and for how long it was active [s].
@@ -28,7 +28,8 @@ from twin.reward import Region
 from twin.safeguard import Safeguard, count_activations
 from twin.trial import UPRIGHT_RAD, Trial, swing_up_time_s
 
-X_REF_BAND_M = 0.02
+#: The band around x_ref that the time to x_ref is measured to [m].
+X_REF_BAND_M = 0.01
 #: The band around a step's new x_ref that its settling time is measured to [m].
 STEP_BAND_M = 0.01
 

@@ -34,10 +34,11 @@ def test_swing_up_settling_and_rms_while_held():
     n = 1001  # 20 s
     t = np.arange(n) * DT_S
     theta = np.where(t < 4.0, 3.0, 0.05)
-    x = np.where(t < 9.0, 0.05, 0.01)  # 5 cm off until 9 s, then within the 2 cm band
+    x = np.where(t < 9.0, 0.05, 0.005)  # 5 cm off until 9 s, then within the 1 cm band
     m = trial_metrics(make_trial(theta, x))
     assert m["swing_up_time_s"] == pytest.approx(4.0) and m["held"]
     assert m["time_to_x_ref_s"] == pytest.approx(9.0)
+    assert trial_metrics(make_trial(theta, x + 0.01))["time_to_x_ref_s"] is None  # 1.5 cm off
     assert m["rms_theta_rad"] == pytest.approx(0.05)
     held = t >= 4.0
     assert m["rms_x_error_m"] == pytest.approx(np.sqrt(np.mean(x[held] ** 2)))

@@ -5,6 +5,7 @@ Bounds are the measured swing-up times plus a small margin (MuJoCo 4.0.1; the me
 are in models/policies/<name>.json). The reference controller's bounds are in test_reference.
 """
 
+import dataclasses
 import json
 
 import numpy as np
@@ -16,6 +17,7 @@ from eval.metrics import trial_metrics
 from eval.policies import make_policy, policy_and_control
 from eval.robustness import rig_trial
 from eval.rollout import rollout
+from eval.study import X_REF_STEP, X_REF_STEP_TRIAL_S
 from twin import boxes
 from twin.actors import POLICIES_DIR
 from twin.can.protocol import Format
@@ -30,12 +32,31 @@ SWING_UP_BOUND_S = {
     ("short_rod", "short_rod"): 2.0,  # measured 1.74 s
     ("any_rod", "long_rod"): 3.9,  # measured 3.56 s
     ("any_rod", "short_rod"): 2.8,  # measured 2.54 s
+    ("long_rod_tracking", "long_rod"): 3.0,  # measured 2.74 s
+    ("short_rod_tracking", "short_rod"): 1.3,  # measured 1.10 s
 }
 #: The start of each shipped policy's card command: its recipe and the model it trained on.
 COMMANDS = {
     "long_rod": "python -m twin.train --config robust --model long_rod --seed ",
     "short_rod": "python -m twin.train --config report --model short_rod --seed ",
     "any_rod": "python -m twin.train --config report --model long_rod --seed ",
+    "long_rod_tracking": "python -m twin.train --config tracking --model long_rod --seed ",
+    "short_rod_tracking": "python -m twin.train --config tracking --model short_rod --seed ",
+}
+#: The tracking policies (issue 13): bounds on what they do beyond swinging up (measured
+#: values in the comments): RMS |x − x_ref| upright, the time from swing-up to within ±1 cm of
+#: x_ref, and the settling time of eval.study's 0.1 m x_ref step; neither uses a safeguard.
+TRACKING_BOUNDS = {
+    "long_rod_tracking": {
+        "rms_x_error_m": 0.014,  # 1.23 cm
+        "to_x_ref_after_swing_up_s": 13.0,  # 12.38 s: it wanders 1-1.5 cm off until then
+        "step_settling_time_s": 1.6,  # 1.24 s
+    },
+    "short_rod_tracking": {
+        "rms_x_error_m": 0.005,  # 0.34 cm
+        "to_x_ref_after_swing_up_s": 1.0,  # 0.62 s
+        "step_settling_time_s": 1.5,  # 1.20 s
+    },
 }
 
 
@@ -114,3 +135,24 @@ def test_shipped_policy_holds_on_a_corner_of_the_default_box(policy, model, corn
     metrics = rig_trial(policy, model, rig, seconds=TRIAL_S)
     assert metrics["held"], (rig, metrics)
     assert metrics["hard_limit_hits"] == 0
+
+
+@pytest.mark.parametrize("policy", sorted(TRACKING_BOUNDS))
+def test_shipped_tracking_policy_holds_x_ref_and_needs_no_safeguard(policy):
+    bounds, model = TRACKING_BOUNDS[policy], policy.removesuffix("_tracking")
+    control = policy_and_control(policy, model)[1]
+    assert control.observation == "integral"  # told by its card
+    for safeguards in (True, False):
+        on = dataclasses.replace(control, safeguards=safeguards)
+        _, metrics = rollout(policy, model, seconds=TRIAL_S, control=on)
+        assert metrics["held"] and metrics["hard_limit_hits"] == 0, metrics
+        used = [guard["activations"] for guard in metrics["safeguards"].values()]
+        assert used == [0, 0], metrics["safeguards"]
+        assert metrics["rms_x_error_m"] <= bounds["rms_x_error_m"]
+        after_s = metrics["time_to_x_ref_s"] - metrics["swing_up_time_s"]
+        assert after_s <= bounds["to_x_ref_after_swing_up_s"]
+    _, stepped = rollout(
+        policy, model, seconds=X_REF_STEP_TRIAL_S, x_ref_m=X_REF_STEP, control=control
+    )
+    (step,) = stepped["x_ref_steps"]
+    assert step["pole_up"] and step["settling_time_s"] <= bounds["step_settling_time_s"], step
