@@ -17,8 +17,9 @@ Besides the trainer's own final trial, the study reruns each finished agent's fi
 ``--eval-seconds``: once with the safeguards and once without them (the hard limit stays;
 ``eval.rollout``), and keeps both trials' metrics (``eval.metrics``). The table adds, per
 model, the median safeguard activations (position / ω) in the final trial and the share of
-agents that used none, the median RMS x error over the upright stretch and time to x_ref,
-and how many agents held the pole without the safeguards: does a controller need them? To
+agents that used none, the median RMS x error over the upright stretch, how many agents'
+carts stayed within ±1 cm of x_ref from at most 4 s after their swing-up on and the median of
+that time, and how many agents held the pole without the safeguards: does a controller need them? To
 train without them, pass ``--train-arg=--control=safeguards=false``. A third rerun steps x_ref
 by 0.1 m (``X_REF_STEP``, 12 s into a 20 s trial, with the safeguards): the table counts the
 agents whose step settled to ±1 cm within 3 s with the pole kept up, and gives the median
@@ -112,6 +113,9 @@ X_REF_STEP = XRefSchedule((0.0, 12.0), (0.0, 0.1))
 X_REF_STEP_TRIAL_S = 20.0
 #: A step counts as followed when it settled to ±1 cm within this with the pole kept up.
 X_REF_STEP_SETTLED_S = 3.0
+#: An agent counts as at x_ref when its cart stays within ±1 cm of it (eval.metrics' time to
+#: x_ref) from at most this long after its swing-up on [s].
+X_REF_REACHED_S = 4.0
 
 
 def final_trials(run: Path) -> dict:
@@ -166,7 +170,8 @@ def _median(values: list) -> float | None:
 def success_table(agents: list[dict]) -> list[dict]:
     """Per model: successes and the median swing-up of the trainer's final trials; from the
     study's reruns of the final actors (``final_trials``) the median safeguard activations,
-    the share of agents that used none, the median RMS x error and time to x_ref, and the
+    the share of agents that used none, the median RMS x error, the agents at x_ref within
+    ``X_REF_REACHED_S`` of their swing-up and the median time from swing-up to x_ref, and the
     agents that held without the safeguards; from the x_ref step trials, the agents that
     followed the step and the median settling time of those whose step settled."""
     table = []
@@ -180,6 +185,7 @@ def success_table(agents: list[dict]) -> list[dict]:
             for kind in ("position", "angular_speed")
         }
         unguarded = sum(not any(counts) for counts in zip(*activations.values(), strict=True))
+        to_x_ref = [_to_x_ref_after_swing_up_s(f) for f in finals]
         table.append(
             {
                 "model": model,
@@ -190,7 +196,8 @@ def success_table(agents: list[dict]) -> list[dict]:
                 "median_safeguard_activations": {k: _median(v) for k, v in activations.items()},
                 "share_without_safeguard_use": unguarded / len(runs),
                 "median_rms_x_error_m": _median([f["rms_x_error_m"] for f in finals]),
-                "median_time_to_x_ref_s": _median([f["time_to_x_ref_s"] for f in finals]),
+                "at_x_ref": sum(t is not None and t <= X_REF_REACHED_S for t in to_x_ref),
+                "median_time_to_x_ref_after_swing_up_s": _median(to_x_ref),
                 "held_without_safeguards": sum(
                     a["final_trial_without_safeguards"]["held"] for a in runs
                 ),
@@ -201,6 +208,13 @@ def success_table(agents: list[dict]) -> list[dict]:
             }
         )
     return table
+
+
+def _to_x_ref_after_swing_up_s(trial: dict) -> float | None:
+    """How long after its swing-up a trial's cart came to stay within ±1 cm of x_ref."""
+    if trial["time_to_x_ref_s"] is None:
+        return None
+    return trial["time_to_x_ref_s"] - trial["swing_up_time_s"]
 
 
 def _followed(step: dict | None) -> bool:
@@ -230,7 +244,8 @@ _COLUMNS = (
     ),
     ("guard-free", lambda row: f"{100 * row['share_without_safeguard_use']:.0f}%"),
     ("RMS x [cm]", lambda row: _or_dash(row["median_rms_x_error_m"], 100, 1)),
-    ("to x_ref [s]", lambda row: _or_dash(row["median_time_to_x_ref_s"])),
+    (f"x_ref ≤{X_REF_REACHED_S:g} s", lambda row: str(row["at_x_ref"])),
+    ("to x_ref [s]", lambda row: _or_dash(row["median_time_to_x_ref_after_swing_up_s"])),
     ("held w/o guards", lambda row: str(row["held_without_safeguards"])),
     ("step ≤3 s", lambda row: str(row["x_ref_steps_followed"])),
     ("step [s]", lambda row: _or_dash(row["median_x_ref_step_settling_time_s"])),

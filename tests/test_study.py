@@ -13,9 +13,10 @@ from twin.config import ControlConfig
 from twin.trainer import TrainConfig
 
 
-def final(position=0, angular_speed=0, rms=None, to_x_ref=None, held=True):
+def final(position=0, angular_speed=0, rms=None, to_x_ref=None, held=True, swing_up=2.0):
     return {
         "held": held,
+        "swing_up_time_s": swing_up,
         "safeguards": {
             "position": {"activations": position, "active_s": 0.1 * position},
             "angular_speed": {"activations": angular_speed, "active_s": 0.0},
@@ -42,7 +43,7 @@ def agent(model, swing_up, held, trial, unguarded, x_ref_step):
 
 AGENTS = [
     agent("long_rod", 3.0, True, final(1, 0, 0.01, 9.0), final(held=False), step(2.5)),
-    agent("long_rod", 5.0, True, final(0, 0, 0.03, None), final(held=True), step(3.5)),
+    agent("long_rod", 5.0, True, final(0, 0, 0.03, 4.5), final(held=True), step(3.5)),
     agent("long_rod", 9.0, False, final(3, 2, 0.06, None), final(held=False), step(1.0, False)),
     agent("short_rod", None, False, final(2, 1, None, None, held=False), final(held=False), step()),
 ]
@@ -59,13 +60,15 @@ def test_the_table_has_medians_of_guards_tracking_and_the_unguarded_trials():
         "median_safeguard_activations": {"position": 1.0, "angular_speed": 0.0},
         "share_without_safeguard_use": pytest.approx(1 / 3),
         "median_rms_x_error_m": 0.03,
-        "median_time_to_x_ref_s": 9.0,  # of those that reached it
+        "at_x_ref": 1,  # 2.5 s after the swing-up; 7 s is too late
+        "median_time_to_x_ref_after_swing_up_s": 4.75,  # of those that reached it
         "held_without_safeguards": 1,
         "x_ref_steps_followed": 1,  # 3.5 s is too slow, and a pole that fell does not count
         "median_x_ref_step_settling_time_s": 2.5,
     }
     assert short_rod["median_swing_up_time_s"] is None
-    assert short_rod["median_rms_x_error_m"] is short_rod["median_time_to_x_ref_s"] is None
+    assert short_rod["median_rms_x_error_m"] is None
+    assert short_rod["median_time_to_x_ref_after_swing_up_s"] is None and not short_rod["at_x_ref"]
     assert short_rod["share_without_safeguard_use"] == 0.0
     json.dumps([long_rod, short_rod])  # study.json takes it as it is
 
@@ -81,15 +84,16 @@ def test_the_printed_table_has_a_column_per_figure():
     assert header.split("  ")[0].strip() == "model"
     for name in ("swing-up [s]", "guard x/ω", "guard-free", "RMS x [cm]", "to x_ref [s]"):
         assert name in header
-    for name in ("step ≤3 s", "step [s]"):
+    for name in ("x_ref ≤4 s", "step ≤3 s", "step [s]"):
         assert name in header
     assert long_rod.split() == ["long_rod", "3", "3", "2", "4.00", "1.0/0.0", "33%", "3.0"] + [
-        "9.00",
+        "1",
+        "4.75",
         "1",
         "1",
         "2.50",
     ]
-    assert short_rod.split()[4:] == ["-", "2.0/1.0", "0%", "-", "-", "0", "0", "-"]
+    assert short_rod.split()[4:] == ["-", "2.0/1.0", "0%", "-", "0", "-", "0", "0", "-"]
     assert len({len(line) for line in (header, long_rod, short_rod)}) == 1  # aligned
 
 
