@@ -351,9 +351,10 @@ def main(argv: list[str] | None = None) -> dict:
         plot_convergence(agents, args.out / "convergence.png")
     print(table_text(study["table"]))
     print("medians over each model's agents; guard x/ω, RMS x, to x_ref: the final actor's trial;")
-    print("x_ref ≤4 s: agents within ±1 cm of x_ref from at most 4 s after the swing-up on;")
-    print("to x_ref: from the swing-up; step ≤3 s: agents whose 0.1 m x_ref step settled to")
-    print("±1 cm within 3 s, pole up")
+    reached, settled = f"{X_REF_REACHED_S:g} s", f"{X_REF_STEP_SETTLED_S:g} s"
+    print(f"x_ref ≤{reached}: agents within ±1 cm of x_ref from at most {reached} after the")
+    print(f"swing-up on; to x_ref: from the swing-up; step ≤{settled}: agents whose 0.1 m x_ref")
+    print(f"step settled to ±1 cm within {settled}, pole up")
     return study
 
 
