@@ -19,8 +19,8 @@ Besides the trainer's own final trial, the study reruns each finished agent's fi
 model, the median safeguard activations (position / ω) in the final trial and the share of
 agents that used none, the median RMS x error over the upright stretch, how many agents'
 carts stayed within ±1 cm of x_ref from at most 4 s after their swing-up on and the median of
-that time, and how many agents held the pole without the safeguards: does a controller need them? To
-train without them, pass ``--train-arg=--control=safeguards=false``. A third rerun steps x_ref
+that time, and how many agents held the pole without the safeguards: does a controller need
+them? To train without them, pass ``--train-arg=--control=safeguards=false``. A third rerun steps x_ref
 by 0.1 m (``X_REF_STEP``, 12 s into a 20 s trial, with the safeguards): the table counts the
 agents whose step settled to ±1 cm within 3 s with the pole kept up, and gives the median
 settling time of those whose step settled at all.

@@ -7,8 +7,8 @@ FILE is a JSON object with up to three sections named as in a run's ``config.jso
 sets, e.g. ``{"agent": {"updates_per_step": 4}, "train": {"minutes": 5}}``.
 Its values are the run's defaults, beneath the command line's options. Values have the
 field's type, as ``--agent FIELD=VALUE`` checks them (twin.overrides); the agent's fields that
-the trainer sets (total_steps, seed, dt_s) are refused. eval.tune writes its best
-configuration as such a file.
+the trainer sets (total_steps, seed, dt_s) and the reward's γ (the agent's) are refused.
+eval.tune writes its best configuration as such a file.
 """
 
 from __future__ import annotations
