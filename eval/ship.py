@@ -3,9 +3,10 @@
     python -m eval.ship RUN_DIR --name long_rod
 
 Writes ``models/policies/<name>.safetensors`` (the run's actor), ``<name>.json``: the exact
-``python -m twin.train`` command that reproduces the run (same seed, same result), and the
+``python -m twin.train`` command that reproduces the run (same seed, same result), the
 metrics of a 20 s noise-free rollout from hanging rest on the run's model (and on each model
-of ``--also-on``); and
+of ``--also-on``), of eval.study's final trials (without the safeguards; the 0.1 m x_ref step)
+and the run's control framework (whose observation the actor is then given); and
 ``models/policies/agents/<name>.safetensors``, the run's actor and critic, which
 ``twin.train --init-from <name>`` fine-tunes (a prior's critic that knows its actor holds a
 failing rig within a minute or two, where a fresh one first has to learn).
