@@ -178,7 +178,8 @@ class SwingUp(base.Task):
         if practice is not None and physics.time() >= self.x_ref_next_s - 1e-9:
             self.x_ref_m = self.random.uniform(-practice.range_m, practice.range_m)
             self.x_ref_next_s += practice.hold_s
-        self._integrate_x_error()
+        if self.config.observation == "integral":
+            self._integrate_x_error()
 
     def _integrate_x_error(self) -> None:
         """I_k of the ``integral`` observation (module docstring), on the measurements of k."""
