@@ -108,12 +108,12 @@ def policy_name(text: str) -> str:
 
 def ship(run: Path, name: str, seconds: float = 20.0, also_on: tuple[str, ...] = ()) -> dict:
     """Ship the run's actor and agent as ``name``, with a card: how it was made, and its
-    rollout on the run's model (and on each of ``also_on``: a policy for several rigs), its
-    trial without the safeguards and its x_ref step (eval.study's final trials)."""
+    rollouts on the run's model with the run's control framework, with and without the
+    safeguards and with an x_ref step (eval.study's final trials, of ``seconds``), and on each
+    of ``also_on`` (a policy for several rigs)."""
     config = run_config(run)
     # The rollouts first: an actor that does not load or run is not shipped.
-    _, metrics = rollout(run / "actor.safetensors", config["train"]["model"], seconds=seconds)
-    trials = final_trials(run)
+    trials = final_trials(run, seconds)
     also = {
         model: rollout(run / "actor.safetensors", model, seconds=seconds)[1] for model in also_on
     }
@@ -132,7 +132,7 @@ def ship(run: Path, name: str, seconds: float = 20.0, also_on: tuple[str, ...] =
         "model": config["train"]["model"],
         "evaluation": f"python -m eval.rollout --policy {name} --model "
         f"{config['train']['model']} --seconds {seconds:g}",
-        "metrics": metrics,
+        "metrics": trials["final_trial"],
         "metrics_without_safeguards": trials["final_trial_without_safeguards"],
         "x_ref_step": trials["x_ref_step"],
         **({"metrics_also_on": also} if also else {}),

@@ -118,11 +118,11 @@ X_REF_STEP_SETTLED_S = 3.0
 X_REF_REACHED_S = 4.0
 
 
-def final_trials(run: Path) -> dict:
+def final_trials(run: Path, seconds: float | None = None) -> dict:
     """The metrics of the run's final actor in noise-free trials from hanging rest with the
-    run's ControlConfig: of the run's trial length with and without the safeguards, and the
-    metrics of the step of the x_ref step trial (``X_REF_STEP``, with the safeguards; None if
-    the trial ended at the hard limit before the step)."""
+    run's ControlConfig: of ``seconds`` (default the run's trial length) with and without the
+    safeguards, and the metrics of the step of the x_ref step trial (``X_REF_STEP``, with the
+    safeguards; None if the trial ended at the hard limit before the step)."""
     saved = train.read_config(run)
     control, config = saved["control"], saved["train"]
     actor = run / "actor.safetensors"
@@ -130,7 +130,7 @@ def final_trials(run: Path) -> dict:
         name: rollout(
             actor,
             config.model,
-            seconds=config.eval_seconds,
+            seconds=config.eval_seconds if seconds is None else seconds,
             control=dataclasses.replace(control, safeguards=on),
         )[1]
         for name, on in (("final_trial", True), ("final_trial_without_safeguards", False))
