@@ -96,16 +96,27 @@ def test_an_actor_that_does_not_load_is_not_shipped(tmp_path, monkeypatch):
     assert not (tmp_path / "policies").exists()
 
 
-def test_a_shipped_policy_brings_its_critic_to_fine_tuning_and_its_card_other_rods(
-    tmp_path, monkeypatch
-):
+@pytest.fixture
+def policies(tmp_path, monkeypatch):
+    """models/policies/ in ``tmp_path``, for shipping and for finding what was shipped."""
     policies = tmp_path / "policies"
     monkeypatch.setattr(ship, "POLICIES_DIR", policies)
     monkeypatch.setattr(actors, "POLICIES_DIR", policies)
     monkeypatch.setattr(actors, "SHIPPED_AGENTS_DIR", policies / actors.AGENTS_SUBDIR)
-    run = tmp_path / "run"
+    return policies
+
+
+def tiny_run(run, *options):
+    """A finished three-second short-rod run in ``run`` with twin.train's ``options``."""
     short = ["--minutes", "0.05", "--eval-seconds", "1", "--no-progress"]
-    train.main(["--model", "short_rod", "--seed", "1", "--out", str(run), *short])
+    train.main(["--model", "short_rod", "--seed", "1", "--out", str(run), *short, *options])
+    return run
+
+
+def test_a_shipped_policy_brings_its_critic_to_fine_tuning_and_its_card_other_rods(
+    tmp_path, policies
+):
+    run = tiny_run(tmp_path / "run")
     card = ship.ship(run, "tiny", seconds=1.0, also_on=("long_rod",))
     assert card["agent"] == "models/policies/agents/tiny.safetensors"
     assert set(card["metrics_also_on"]) == {"long_rod"}
@@ -128,14 +139,8 @@ def test_a_tracking_run_is_named_by_its_recipe_and_parses_back():
     assert command == "python -m twin.train --config tracking --model long_rod --seed 5"
 
 
-def test_a_shipped_integral_policy_is_given_its_observation_by_its_card(tmp_path, monkeypatch):
-    policies = tmp_path / "policies"
-    monkeypatch.setattr(ship, "POLICIES_DIR", policies)
-    monkeypatch.setattr(actors, "POLICIES_DIR", policies)
-    run = tmp_path / "run"
-    short = ["--minutes", "0.05", "--eval-seconds", "1", "--no-progress"]
-    integral = ["--control", "observation=integral"]
-    train.main(["--model", "short_rod", "--seed", "1", "--out", str(run), *short, *integral])
+def test_a_shipped_integral_policy_is_given_its_observation_by_its_card(tmp_path, policies):
+    run = tiny_run(tmp_path / "run", "--control", "observation=integral")
     card = ship.ship(run, "tiny", seconds=1.0)
     assert card["control"]["observation"] == "integral"
     assert card["metrics_without_safeguards"]["seconds"] <= 1.0
