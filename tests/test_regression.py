@@ -17,7 +17,7 @@ from eval.metrics import trial_metrics
 from eval.policies import make_policy, policy_and_control
 from eval.robustness import rig_trial
 from eval.rollout import rollout
-from eval.study import X_REF_STEP, X_REF_STEP_TRIAL_S
+from eval.study import X_REF_STEP, X_REF_STEP_TRIAL_S, to_x_ref_after_swing_up_s
 from twin import boxes
 from twin.actors import POLICIES_DIR
 from twin.can.protocol import Format
@@ -149,8 +149,8 @@ def test_shipped_tracking_policy_holds_x_ref_and_needs_no_safeguard(policy):
         used = [guard["activations"] for guard in metrics["safeguards"].values()]
         assert used == [0, 0], metrics["safeguards"]
         assert metrics["rms_x_error_m"] <= bounds["rms_x_error_m"]
-        after_s = metrics["time_to_x_ref_s"] - metrics["swing_up_time_s"]
-        assert after_s <= bounds["to_x_ref_after_swing_up_s"]
+        after_s = to_x_ref_after_swing_up_s(metrics)
+        assert after_s is not None and after_s <= bounds["to_x_ref_after_swing_up_s"]
     _, stepped = rollout(
         policy, model, seconds=X_REF_STEP_TRIAL_S, x_ref_m=X_REF_STEP, control=control
     )
