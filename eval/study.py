@@ -197,7 +197,7 @@ def success_table(agents: list[dict]) -> list[dict]:
                 "share_without_safeguard_use": unguarded / len(runs),
                 "median_rms_x_error_m": _median([f["rms_x_error_m"] for f in finals]),
                 "at_x_ref": sum(t is not None and t <= X_REF_REACHED_S for t in to_x_ref),
-                "median_timeto_x_ref_after_swing_up_s": _median(to_x_ref),
+                "median_time_to_x_ref_after_swing_up_s": _median(to_x_ref),
                 "held_without_safeguards": sum(
                     a["final_trial_without_safeguards"]["held"] for a in runs
                 ),
@@ -245,7 +245,7 @@ _COLUMNS = (
     ("guard-free", lambda row: f"{100 * row['share_without_safeguard_use']:.0f}%"),
     ("RMS x [cm]", lambda row: _or_dash(row["median_rms_x_error_m"], 100, 1)),
     (f"x_ref ≤{X_REF_REACHED_S:g} s", lambda row: str(row["at_x_ref"])),
-    ("to x_ref [s]", lambda row: _or_dash(row["median_timeto_x_ref_after_swing_up_s"])),
+    ("to x_ref [s]", lambda row: _or_dash(row["median_time_to_x_ref_after_swing_up_s"])),
     ("held w/o guards", lambda row: str(row["held_without_safeguards"])),
     ("step ≤3 s", lambda row: str(row["x_ref_steps_followed"])),
     ("step [s]", lambda row: _or_dash(row["median_x_ref_step_settling_time_s"])),
