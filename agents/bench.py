@@ -5,8 +5,9 @@
 Both agents start from the same weights and the same memory (random transitions); each
 figure is the best of R timings of N updates after a warm-up. Also times `act` (one
 observation, numpy), one training step without an environment (`explore`, `memory.add`,
-`update`), the agent's share of a training step, and the updates with TD3's parts
-(`TD3_VARIANTS`), whose cost a recipe with several updates per step pays.
+`update`), the agent's share of a training step, and the updates with TD3's parts and the
+critics' layer normalisation (`VARIANTS`), whose cost a recipe with several updates per step
+pays.
 """
 
 from __future__ import annotations
@@ -22,12 +23,14 @@ from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from agents.reference import AutogradDDPG
 
-#: Options of DDPGConfig timed beside the baseline: TD3's parts alone and together.
-TD3_VARIANTS = {
+#: Options of DDPGConfig timed beside the baseline: TD3's parts alone and together, and the
+#: critics' layer normalisation.
+VARIANTS = {
     "twin_critics": {"twin_critics": True},
     "actor_delay=2": {"actor_delay": 2},
     "target_noise_sigma=0.2": {"target_noise_sigma": 0.2},
     "all three": {"twin_critics": True, "actor_delay": 2, "target_noise_sigma": 0.2},
+    "critic_layer_norm": {"critic_layer_norm": True},
 }
 
 
@@ -58,7 +61,7 @@ def benchmark_updates(
     n: int = 2000, repeats: int = 3, config: DDPGConfig | None = None
 ) -> dict[str, float]:
     """Print and return updates/s of AutogradDDPG and DDPG, act() in µs, agent steps/s, and
-    DDPG's updates/s with each of `TD3_VARIANTS` (under "td3_updates_per_s")."""
+    DDPG's updates/s with each of `VARIANTS` (under "option_updates_per_s")."""
     config = config if config is not None else DDPGConfig()
     agent = filled_agent(config)
     rng = np.random.default_rng(0)
@@ -76,11 +79,11 @@ def benchmark_updates(
         "act_us": 1e6 / best_rate(lambda _: agent.act(obs), 20 * n, repeats),
         "agent_steps_per_s": best_rate(agent_step, n, repeats),
     }
-    td3 = {
+    options = {
         name: best_rate(filled_agent(dataclasses.replace(config, **fields)).update, n, repeats)
-        for name, fields in TD3_VARIANTS.items()
+        for name, fields in VARIANTS.items()
     }
-    results["td3_updates_per_s"] = td3
+    results["option_updates_per_s"] = options
     speed_up = results["updates_per_s"] / results["autograd_updates_per_s"]
     print(f"DDPG updates, batch {config.batch_size}, one thread, best of {repeats} x {n}:")
     print(f"  plain autograd (agents.reference)  {results['autograd_updates_per_s']:8.0f} /s")
@@ -88,8 +91,8 @@ def benchmark_updates(
     print(f"  agents.DDPG                        {ours:8.0f} /s  x{speed_up:.2f}")
     print(f"  agents.DDPG.act, one observation   {results['act_us']:8.1f} µs")
     print(f"  explore + memory.add + update      {results['agent_steps_per_s']:8.0f} /s")
-    print("  agents.DDPG with TD3's parts:")
-    for name, rate in td3.items():
+    print("  agents.DDPG with options:")
+    for name, rate in options.items():
         print(f"    {name:<31}  {rate:8.0f} /s  x{rate / ours:.2f} of agents.DDPG")
     return results
 

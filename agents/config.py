@@ -52,6 +52,7 @@ class DDPGConfig:
     target_noise_clip: float = 0.5  # c: ε̃ ~ N(0, σ̃²) clipped to ±c (action units)
     actor_delay: int = 1  # TD3's policy delay: actor and targets step every actor_delay-th update
     n_step: int = 1  # steps of a stored transition's return (agents.memory; report: 1)
+    critic_layer_norm: bool = False  # the critics' hidden layers normalised (agents.mlp)
     # Control steps at the start in which only the critic learns, the actor staying as it
     # started: a prior's actor with a fresh critic (fine-tuning); 0: none (report)
     critic_warmup_steps: int = 0
@@ -140,7 +141,7 @@ class DDPGConfig:
             "critic_warmup_steps",
             "an int >= 0",
         )
-        for name in ("huber_critic_loss", "twin_critics"):
+        for name in ("huber_critic_loss", "twin_critics", "critic_layer_norm"):
             _require(self, isinstance(getattr(self, name), bool), name, "a bool")
         _require(
             self,

@@ -78,14 +78,15 @@ class DDPG:
         init_seed, memory_seed, noise_seed, target_noise_seed = seeds
         init_rng = np.random.default_rng(init_seed)
 
-        def network(sizes: tuple[int, ...], output_bound: float | None) -> MLP:
+        def network(sizes: tuple[int, ...], output_bound: float | None, norm: bool) -> MLP:
             params = torch.from_numpy(glorot_uniform(sizes, init_rng)).to(dtype)
-            return MLP(sizes, config.leaky_alpha, output_bound, params)
+            return MLP(sizes, config.leaky_alpha, output_bound, params, norm)
 
-        self.actor = network(config.actor_sizes, config.actor_output_bound)
+        self.actor = network(config.actor_sizes, config.actor_output_bound, False)
         # Critic 2 is drawn after the actor and critic 1, so that without it the init is as before.
         self.critics = tuple(
-            network(config.critic_sizes, None) for _ in checkpoint.critic_names(config)
+            network(config.critic_sizes, None, config.critic_layer_norm)
+            for _ in checkpoint.critic_names(config)
         )
         self.target_actor = self.actor.copy()  # w̃_p <- w_p
         self.target_critics = tuple(critic.copy() for critic in self.critics)  # w̃_q <- w_q
@@ -226,7 +227,7 @@ class DDPG:
         )
         mine, theirs = self.config, ckpt.config
         for field in ("actor_sizes", "leaky_alpha", "actor_output_bound") + (
-            ("critic_sizes",) if ckpt.kind != checkpoint.ACTOR else ()
+            ("critic_sizes", "critic_layer_norm") if ckpt.kind != checkpoint.ACTOR else ()
         ):
             if getattr(mine, field) != getattr(theirs, field):
                 raise checkpoint.CheckpointError(

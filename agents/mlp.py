@@ -8,6 +8,11 @@ update), and (iii) lets one backward pass serve two cost functions: in the repor
 critic sees the fused batch [(o, a); (o, p̂(o))], where the first rows train w_q (J_q) and the
 other rows only carry ∂J_p/∂a back to the actor. tests/test_agents_math.py checks the
 gradients against torch.autograd in float64.
+
+With ``layer_norm`` each hidden layer's P y + b is normalised per row before the activation,
+z = (u - mean u)/sqrt(var u + ε), without a gain or a bias of its own (so the parameters, and
+checkpoints, are those of the plain network): DroQ and CrossQ keep a critic stable at many
+updates per control step so.
 """
 
 from __future__ import annotations
@@ -21,10 +26,14 @@ from agents.dense import split_flat
 
 _leaky_relu_backward = torch.ops.aten.leaky_relu_backward.grad_input
 _tanh_backward = torch.ops.aten.tanh_backward.grad_input
+_layer_norm = torch.ops.aten.native_layer_norm.out
+_leaky_relu = torch.ops.aten.leaky_relu.out
+LAYER_NORM_EPS = 1e-5  # ε, torch.nn.LayerNorm's default
 
 
 class MLP:
-    """y_{i+1} = LeakyReLU_α(P_i y_i + b_i) on hidden layers; output P y + b or bound·tanh(P y + b).
+    """y_{i+1} = LeakyReLU_α(P_i y_i + b_i) on hidden layers (LeakyReLU_α(LN(P_i y_i + b_i))
+    with ``layer_norm``); output P y + b or bound·tanh(P y + b).
 
     The parameters are views into the flat vector `params`, and their gradients views into
     the flat vector `grad`. Updating `params` in place (Adam, the soft target update,
@@ -37,17 +46,21 @@ class MLP:
         leaky_alpha: float,
         output_bound: float | None,
         params: torch.Tensor,
+        layer_norm: bool = False,
     ) -> None:
         self.sizes = tuple(sizes)
         self.leaky_alpha = leaky_alpha
         self.output_bound = output_bound
+        self.layer_norm = layer_norm
         self.params = params
         self.grad = torch.zeros_like(params)
         self.weights, self.biases = split_flat(params, sizes)
         self.grad_weights, self.grad_biases = split_flat(self.grad, sizes)
 
     def copy(self) -> MLP:
-        return MLP(self.sizes, self.leaky_alpha, self.output_bound, self.params.clone())
+        return MLP(
+            self.sizes, self.leaky_alpha, self.output_bound, self.params.clone(), self.layer_norm
+        )
 
     def batch_pass(
         self,
@@ -94,6 +107,11 @@ class BatchPass:
         # Where each layer's P y + b goes: in place of its output, but u of its own if penalised.
         self.u = new((rows, n_out)) if preactivation_penalty > 0 else None
         self._linear_outputs = self.outputs[1:-1] + [self.outputs[-1] if self.u is None else self.u]
+        if net.layer_norm:  # hidden layers: u_i into a buffer of its own, z_i and its row stats
+            self._linear_outputs[:-1] = [new((rows, width)) for width in net.sizes[1:-1]]
+            self._normed = [new((rows, width)) for width in net.sizes[1:-1]]
+            self._row_mean = [new((rows, 1)) for _ in net.sizes[1:-1]]
+            self._row_rstd = [new((rows, 1)) for _ in net.sizes[1:-1]]
         if n_weight_rows is None:
             return
         n = n_weight_rows
@@ -112,6 +130,9 @@ class BatchPass:
         self._grad_pre0_pass_on = self._grad_pre[0][n:]
         self._penalty_scale = 2.0 * preactivation_penalty / n  # ∂(λ·mean ‖u‖²)/∂u = 2λu/n
         self._u_n = self.u[:n] if self.u is not None else None
+        if net.layer_norm:
+            self._grad_normed = [new((rows, width)) for width in net.sizes[1:-1]]
+            self._mean_grad, self._mean_grad_normed = new((rows, 1)), new((rows, 1))
 
     def forward(self) -> torch.Tensor:
         """The output rows p̂(x) (a buffer, overwritten by the next call)."""
@@ -120,7 +141,21 @@ class BatchPass:
         linear = zip(self._weights_t, net.biases, self._linear_outputs, strict=True)
         for i, (weight_t, bias, linear_output) in enumerate(linear):
             torch.addmm(bias, outputs[i], weight_t, out=linear_output)
-            if i < last:
+            if i < last and net.layer_norm:
+                normed, width = self._normed[i], net.sizes[i + 1]
+                mean, rstd = self._row_mean[i], self._row_rstd[i]
+                _layer_norm(
+                    linear_output,
+                    [width],
+                    None,
+                    None,
+                    LAYER_NORM_EPS,
+                    out0=normed,
+                    out1=mean,
+                    out2=rstd,
+                )
+                _leaky_relu(normed, net.leaky_alpha, out=outputs[i + 1])
+            elif i < last:
                 functional.leaky_relu_(outputs[i + 1], net.leaky_alpha)
         if net.output_bound is not None:
             if self.u is None:
@@ -136,7 +171,9 @@ class BatchPass:
         last = len(net.weights) - 1
         for i in range(last, -1, -1):
             grad_pre = self._grad_pre[i]
-            if i < last:
+            if i < last and net.layer_norm:
+                self._layer_norm_backward(i, grad_pre)
+            elif i < last:
                 _leaky_relu_backward(
                     self._grad_in[i + 1], outputs[i + 1], net.leaky_alpha, True, grad_input=grad_pre
                 )
@@ -151,3 +188,18 @@ class BatchPass:
                 torch.mm(grad_pre, net.weights[i], out=self._grad_in[i])
         if self.grad_input is not None:
             torch.mm(self._grad_pre0_pass_on, net.weights[0], out=self.grad_input)
+
+    def _layer_norm_backward(self, i: int, grad_pre: torch.Tensor) -> None:
+        """∂J/∂u_i into grad_pre from ∂J/∂y_{i+1}: through the activation to g = ∂J/∂z, then
+        through the normalisation, ∂J/∂u = rstd·(g - mean g - z·mean(g z)) per row."""
+        normed, rstd, grad_normed = self._normed[i], self._row_rstd[i], self._grad_normed[i]
+        _leaky_relu_backward(
+            self._grad_in[i + 1], normed, self.net.leaky_alpha, False, grad_input=grad_normed
+        )
+        mean_grad, mean_grad_normed = self._mean_grad, self._mean_grad_normed
+        torch.mean(grad_normed, 1, keepdim=True, out=mean_grad)
+        torch.mul(grad_normed, normed, out=grad_pre)
+        torch.mean(grad_pre, 1, keepdim=True, out=mean_grad_normed)
+        torch.mul(normed, mean_grad_normed, out=grad_pre)
+        torch.sub(grad_normed, grad_pre, out=grad_pre)
+        grad_pre.sub_(mean_grad).mul_(rstd)

@@ -16,7 +16,7 @@ from torch.nn import functional
 from agents.checkpoint import networks_by_name
 from agents.ddpg import DDPG, HUBER_DELTA
 from agents.dense import split_flat
-from agents.mlp import MLP
+from agents.mlp import LAYER_NORM_EPS, MLP
 
 
 class _Bound(nn.Module):
@@ -31,13 +31,20 @@ class _Bound(nn.Module):
 def _module(net: MLP) -> nn.Sequential:
     """nn.Sequential with the layers and current weights of `net`."""
     layers: list[nn.Module] = []
-    for weight, bias in zip(*split_flat(net.params, net.sizes), strict=True):
+    weights, biases = split_flat(net.params, net.sizes)
+    for i, (weight, bias) in enumerate(zip(weights, biases, strict=True)):
         linear = nn.Linear(weight.shape[1], weight.shape[0], dtype=weight.dtype)
         with torch.no_grad():
             linear.weight.copy_(weight)
             linear.bias.copy_(bias)
-        layers += [linear, nn.LeakyReLU(net.leaky_alpha)]
-    layers.pop()
+        layers.append(linear)
+        if i == len(weights) - 1:
+            break
+        if net.layer_norm:
+            width = weight.shape[0]
+            norm = nn.LayerNorm(width, LAYER_NORM_EPS, elementwise_affine=False, dtype=weight.dtype)
+            layers.append(norm)
+        layers.append(nn.LeakyReLU(net.leaky_alpha))
     if net.output_bound is not None:
         layers.append(_Bound(net.output_bound))
     return nn.Sequential(*layers)

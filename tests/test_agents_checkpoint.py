@@ -127,6 +127,18 @@ def test_twin_critics_are_saved_loaded_and_started_from(tmp_path):
     np.testing.assert_array_equal(twin.actor.params, one.actor.params)
 
 
+def test_a_critic_is_started_from_only_with_the_same_layer_normalisation(tmp_path):
+    """The normalised critic has the plain one's parameters, but they mean something else."""
+    plain = DDPG(SMALL)
+    plain.save_agent(tmp_path / "agent.safetensors")
+    plain.save_actor(tmp_path / "actor.safetensors")
+    normed = DDPG(dataclasses.replace(SMALL, critic_layer_norm=True))
+    with pytest.raises(CheckpointError, match="critic_layer_norm is False, this agent's True"):
+        normed.start_from(tmp_path / "agent.safetensors")
+    assert not normed.start_from(tmp_path / "actor.safetensors")
+    np.testing.assert_array_equal(normed.actor.params, plain.actor.params)
+
+
 def test_a_file_from_before_the_td3_options_loads_with_them_off(tmp_path):
     """Its config has no TD3 fields and its state no target noise: DDPGConfig's defaults."""
     agent = DDPG(SMALL)

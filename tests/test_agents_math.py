@@ -13,26 +13,28 @@ import torch
 from agents import DDPG, DDPGConfig, adam
 from agents.adam import FlatAdam
 from agents.dense import glorot_uniform, param_count, split_flat
-from agents.mlp import MLP
+from agents.mlp import LAYER_NORM_EPS, MLP
 from agents.reference import AutogradDDPG
 
 
-def autograd_forward(params, sizes, alpha, bound, x):
+def autograd_forward(params, sizes, alpha, bound, x, layer_norm=False):
     weights, biases = split_flat(params, sizes)
     y = x
     for i, (weight, bias) in enumerate(zip(weights, biases, strict=True)):
         y = torch.nn.functional.linear(y, weight, bias)
         if i < len(weights) - 1:
+            if layer_norm:
+                y = torch.nn.functional.layer_norm(y, y.shape[1:], eps=LAYER_NORM_EPS)
             y = torch.nn.functional.leaky_relu(y, alpha)
     return y if bound is None else bound * torch.tanh(y)
 
 
-def passed(sizes, alpha, bound, rows, n_weight_rows, seed, **options):
+def passed(sizes, alpha, bound, rows, n_weight_rows, seed, layer_norm=False, **options):
     """A random network's batch pass (forward, then backward of a random ∂J/∂y) on random rows:
     (net, its params, x, the pass, its output)."""
     rng = np.random.default_rng(seed)
     params = torch.from_numpy(glorot_uniform(sizes, rng) + rng.normal(0, 0.1, param_count(sizes)))
-    net = MLP(sizes, alpha, bound, params)
+    net = MLP(sizes, alpha, bound, params, layer_norm)
     x = torch.from_numpy(rng.normal(size=(rows, sizes[0])))
     batch_pass = net.batch_pass(x, n_weight_rows, **options)
     batch_pass.grad_output.copy_(torch.from_numpy(rng.normal(size=(rows, sizes[-1]))))
@@ -41,15 +43,18 @@ def passed(sizes, alpha, bound, rows, n_weight_rows, seed, **options):
     return net, params, x, batch_pass, y
 
 
+@pytest.mark.parametrize("layer_norm, alpha", [(False, 0.3), (True, 0.3), (True, 0.0)])
 @pytest.mark.parametrize("bound", [None, 1.5])
 @pytest.mark.parametrize("n_weight_rows", [10, 6])
-def test_hand_gradients_equal_autograd(bound, n_weight_rows):
-    sizes, alpha, rows = (5, 7, 6, 2), 0.3, 10
-    net, params, x, batch_pass, y = passed(sizes, alpha, bound, rows, n_weight_rows, seed=1)
+def test_hand_gradients_equal_autograd(bound, n_weight_rows, layer_norm, alpha):
+    sizes, rows = (5, 7, 6, 2), 10
+    net, params, x, batch_pass, y = passed(
+        sizes, alpha, bound, rows, n_weight_rows, seed=1, layer_norm=layer_norm
+    )
 
     w = params.clone().requires_grad_()
     x_grad = x.clone().requires_grad_()
-    y_ref = autograd_forward(w, sizes, alpha, bound, x_grad)
+    y_ref = autograd_forward(w, sizes, alpha, bound, x_grad, layer_norm)
     torch.testing.assert_close(y, y_ref.detach(), rtol=0, atol=1e-14)
     n, g = n_weight_rows, batch_pass.grad_output
     (grad_w,) = torch.autograd.grad((g[:n] * y_ref[:n]).sum(), w, retain_graph=True)
@@ -198,6 +203,8 @@ def filled_agent(config: DDPGConfig, dtype=torch.float32, transitions=300) -> DD
             "critic_grad_clip_norm": 0.05,
         },
         {"actor_preactivation_penalty": 0.1},
+        {"critic_layer_norm": True},
+        {"critic_layer_norm": True, "twin_critics": True, "n_step": 3},
         {
             "actor_preactivation_penalty": 0.1,
             "twin_critics": True,

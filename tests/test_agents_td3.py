@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from agents import DDPG, DDPGConfig
-from agents.bench import TD3_VARIANTS, benchmark_updates
+from agents.bench import VARIANTS, benchmark_updates
 from agents.dense import glorot_uniform
 
 SMALL = DDPGConfig(
@@ -140,7 +140,7 @@ def test_the_target_noise_is_clipped_to_c_and_the_action_to_the_bound():
 
 def test_the_bench_times_each_part_beside_the_baseline(capsys):
     results = benchmark_updates(3, 1, dataclasses.replace(SMALL, batch_size=8))
-    assert results["td3_updates_per_s"].keys() == TD3_VARIANTS.keys()
-    assert all(rate > 0 for rate in results["td3_updates_per_s"].values())
+    assert results["option_updates_per_s"].keys() == VARIANTS.keys()
+    assert all(rate > 0 for rate in results["option_updates_per_s"].values())
     printed = capsys.readouterr().out
-    assert all(f"    {name} " in printed for name in TD3_VARIANTS)
+    assert all(f"    {name} " in printed for name in VARIANTS)
