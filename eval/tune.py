@@ -2,11 +2,14 @@
 TrainConfig fields, each trial on Ray.
 
     python -m eval.tune --trials 40 --seeds 3 --minutes 5 --models long_rod short_rod
+    python -m eval.tune --config robust …   # search around a recipe (twin.recipes)
 
 A trial trains K seeds (``--first-seed`` S, S+1, …, S+K-1; 100 by default, so that the seeds a
 recipe is tuned on are not those of eval.study, 0..N-1) of every model with the recipe it draws
-(``SPACE``, ``suggest``), side by side in one Ray actor of one core, for M simulated minutes,
-with a noise-free trial from hanging rest every ``--eval-every`` simulated minutes; after each,
+(``SPACE``, ``suggest``) on top of the base recipe (``--config``: a named recipe or a recipe
+file, the report's by default; a drawn field replaces the base's), side by side in one Ray
+actor of one core, for M simulated minutes, with a noise-free trial from hanging rest every
+``--eval-every`` simulated minutes; after each,
 the trial's score so far goes to Optuna, whose median pruner stops a trial that falls behind the
 others at the same minute. The score (``score``) is the share of the K × models noise-free
 trials that held, less a tie-break of ``TIE_BREAK`` × their mean swing-up time as a share of the
@@ -23,7 +26,8 @@ can share one. A study keeps the settings it was started with (models, seeds, mi
 schedule): its scores are only comparable under them.
 
 Writes into ``<out>/<study-name>/``: ``best.json``, the best trial's recipe as a file
-``python -m twin.train --config`` takes (its ``minutes`` included: the schedules of σ and the
+``python -m twin.train --config`` takes (the base recipe with the drawn fields, its
+``minutes`` included: the schedules of σ and the
 learning rates depend on it); Optuna's plots ``history.png`` (objective per trial),
 ``importances.png`` (parameter importances) and ``parallel.png`` (parallel coordinates); and
 per trial ``trial-NNNN/`` with its ``recipe.json`` and its runs (``<model>-seed<k>/``, on the
@@ -59,8 +63,10 @@ PRUNER_STARTUP_TRIALS = 5
 #: report's Tab. symbollist. TD3's clipped double-Q (``twin_critics``) is left out: it costs
 #: 0.6 of the update rate, so above 5 updates per step the learner would fall below the
 #: headroom of 1.5 the rig needs, and it slowed learning in 3-minute runs (agents/README.md).
+#: The layer normalisation of the critics costs a quarter of the update rate, so updates per
+#: step stop at 7 (≈ 540 of ≈ 720 updates/s available, 350 needed).
 SPACE = (
-    ("agent", "updates_per_step", 2, 8, False),
+    ("agent", "updates_per_step", 2, 7, False),
     ("agent", "n_step", 1, 5, False),
     ("agent", "gamma", 0.95, 0.99, False),
     ("agent", "target_noise_sigma", 0.0, 0.3, False),
@@ -70,6 +76,8 @@ SPACE = (
     ("agent", "kappa", 0.01, 0.3, True),
     ("agent", "batch_size", (32, 64, 128, 256)),
     ("agent", "huber_critic_loss", (False, True)),
+    ("agent", "critic_layer_norm", (False, True)),
+    ("agent", "actor_preactivation_penalty", (0.0, 1e-3, 1e-2)),
     ("train", "bring_down_after_upright_s", 5.0, 30.0, False),
 )
 LR_FINAL_SHARE = 0.1
@@ -77,10 +85,10 @@ LR_FINAL_SHARE = 0.1
 FIRST_SEED = 100
 
 
-def suggest(trial) -> recipes.Recipe:
+def suggest(trial, base: recipes.Recipe) -> recipes.Recipe:
     """The recipe an Optuna trial (or ``optuna.trial.FixedTrial`` of a trial's params) draws
-    from ``SPACE``."""
-    recipe: recipes.Recipe = {"train": {}, "agent": {}, "control": {}}
+    from ``SPACE``: ``base`` with the drawn fields in place of its own."""
+    recipe = {section: dict(base.get(section, {})) for section in recipes.SECTIONS}
     for section, name, *bounds in SPACE:
         if len(bounds) == 1:
             value = trial.suggest_categorical(name, bounds[0])
@@ -113,6 +121,7 @@ class Settings:
     minutes: float
     eval_every_minutes: float
     eval_seconds: float
+    base: recipes.Recipe  # the recipe the drawn fields go on top of (--config)
 
     def train_options(self) -> list[str]:
         """twin.train's options of a trial's run, besides model and seed."""
@@ -210,7 +219,7 @@ def search(study, settings: Settings, trials: int, out: Path, ray) -> None:
     def start() -> None:
         nonlocal started
         trial = study.ask()
-        recipe = suggest(trial)
+        recipe = suggest(trial, settings.base)
         folder = out / f"trial-{trial.number:04d}"
         actor = runs_actor.remote(settings, recipe, str(folder))
         running[actor.next_trials.remote()] = (trial, actor, None)
@@ -255,7 +264,7 @@ def write_outputs(study, settings: Settings, out: Path) -> Path | None:
     complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     if not complete:
         return None
-    best = suggest(optuna.trial.FixedTrial(study.best_trial.params))
+    best = suggest(optuna.trial.FixedTrial(study.best_trial.params), settings.base)
     best["train"]["minutes"] = settings.minutes
     recipes.write(out / "best.json", best)
     figures = {
@@ -295,6 +304,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--minutes", type=positive(float), default=5.0, help="M: simulated minutes of a run"
     )
     parser.add_argument("--models", nargs="+", default=["long_rod", "short_rod"])
+    parser.add_argument(
+        "--config",
+        default=recipes.DEFAULT,
+        metavar="NAME_OR_FILE",
+        help="the base recipe, whose fields the drawn ones replace: one of "
+        f"{', '.join(recipes.NAMED)} or a recipe file (twin.train --config)",
+    )
     parser.add_argument(
         "--eval-every",
         type=positive(float),
@@ -343,6 +359,7 @@ def main(argv: list[str] | None = None):
             minutes=args.minutes,
             eval_every_minutes=args.eval_every,
             eval_seconds=args.eval_seconds,
+            base=recipes.named_or_read(args.config),
         )
         cluster.ray_module()
         study = open_study(args, settings)

@@ -18,8 +18,10 @@ def tiny(tmp_path, *options):
     return [*TINY, "--storage", storage, "--out", str(tmp_path), *options]
 
 
-def test_two_tiny_trials_then_a_resumed_study_continues_from_its_storage(local_ray, tmp_path):
-    study = tune.main(tiny(tmp_path, "--trials", "2"))
+def test_two_tiny_trials_then_a_resumed_study_continues_from_its_storage(
+    local_ray, tmp_path, capsys
+):
+    study = tune.main(tiny(tmp_path, "--trials", "2", "--config", "tracking"))
     assert [t.state for t in study.trials] == [optuna.trial.TrialState.COMPLETE] * 2
     first = study.trials[0]
     assert sorted(first.intermediate_values) == [75, 150]  # each noise-free trial reported
@@ -33,15 +35,20 @@ def test_two_tiny_trials_then_a_resumed_study_continues_from_its_storage(local_r
     assert (run / "agent.safetensors").is_file()
     saved = json.loads((run / "config.json").read_text())
     assert saved["control"]["gamma"] == saved["agent"]["gamma"] == drawn[1]["gamma"]
+    assert saved["control"]["reward"] == "guarded_tracking"  # the base recipe's
     best = recipes.read(out / "best.json")
     assert best["train"]["minutes"] == 0.05
+    assert best["control"] == recipes.named_or_read("tracking")["control"]
     assert best["agent"]["batch_size"] == study.best_params["batch_size"]
     parser = train.build_parser()  # twin.train takes it
     options = train.parse_args(parser, ["--config", str(out / "best.json")])
     _, agent, _ = train.configs(parser, options, ControlConfig())
     assert agent.updates_per_step == study.best_params["updates_per_step"]
 
-    resumed = tune.main(tiny(tmp_path, "--trials", "1"))
+    with pytest.raises(SystemExit) as refused:  # another base recipe: another study
+        tune.main(tiny(tmp_path, "--trials", "1", "--config", "robust"))
+    assert refused.value.code == 2 and "another --study-name" in capsys.readouterr().err
+    resumed = tune.main(tiny(tmp_path, "--trials", "1", "--config", "tracking"))
     assert len(resumed.trials) == 3 and resumed.trials[2].state.is_finished()
     assert resumed.trials[2].params not in drawn
 
@@ -84,21 +91,32 @@ def test_the_score_is_the_held_share_with_the_swing_up_time_as_tie_break():
 
 
 def test_every_drawn_field_is_a_recipe_field():
-    recipe = tune.suggest(
-        optuna.trial.FixedTrial(
-            {
-                name: bounds[0][0] if len(bounds) == 1 else bounds[0]
-                for _, name, *bounds in tune.SPACE
-            }
-        )
-    )
+    lowest = {
+        name: bounds[0][0] if len(bounds) == 1 else bounds[0] for _, name, *bounds in tune.SPACE
+    }
+    recipe = tune.suggest(optuna.trial.FixedTrial(lowest), recipes.named_or_read("report"))
     assert recipes.checked(recipe, "the space") == recipe
     assert recipe["agent"]["actor_lr_final"] == pytest.approx(recipe["agent"]["actor_lr_init"] / 10)
 
 
+def test_the_drawn_fields_go_on_top_of_the_base_recipe_and_replace_its_own():
+    lowest = {
+        name: bounds[0][0] if len(bounds) == 1 else bounds[0] for _, name, *bounds in tune.SPACE
+    }
+    base = recipes.named_or_read("tracking")
+    recipe = tune.suggest(optuna.trial.FixedTrial(lowest), base)
+    assert (
+        recipe["control"] == base["control"] and recipe["control"]["reward"] == "guarded_tracking"
+    )
+    assert recipe["train"]["randomize"] == "default"  # the base's, not drawn
+    assert recipe["agent"]["gamma"] == 0.95 != base["agent"]["gamma"]  # drawn, in its place
+    assert base["agent"]["gamma"] == 0.98  # the base is left as it was
+
+
 def test_a_trial_whose_runs_fail_is_told_failed_and_the_error_raised(local_ray, tmp_path):
     study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}", direction="maximize")
-    broken = tune.Settings(("no_such_model",), 1, 100, 0.05, 0.025, 1.0)  # main would refuse it
+    report = recipes.named_or_read("report")
+    broken = tune.Settings(("no_such_model",), 1, 100, 0.05, 0.025, 1.0, report)  # main refuses it
     with pytest.raises(local_ray.exceptions.RayError):
         tune.search(study, broken, 1, tmp_path, local_ray)
     assert [t.state for t in study.trials] == [optuna.trial.TrialState.FAIL]
