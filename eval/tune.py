@@ -39,6 +39,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -143,10 +144,7 @@ class TrialRuns:
         trainers, folders = [], []
         for model in settings.models:
             for seed in range(settings.first_seed, settings.first_seed + settings.seeds):
-                options = ["--config", str(out_dir / "recipe.json"), "--model", model]
-                options += ["--seed", str(seed), *settings.train_options()]
-                parser = train.build_parser()
-                control, config, agent, _ = train.new_run(parser, train.parse_args(parser, options))
+                control, config, agent = run_configs(settings, out_dir / "recipe.json", model, seed)
                 source = DirectSource(config, train.initial_agent(config, agent), control)
                 trainers.append(Trainer(source))
                 folders.append(out_dir / f"{Path(model).stem}-seed{seed}")
@@ -160,6 +158,42 @@ class TrialRuns:
         if trials is None:
             return None
         return [{k: t[k] for k in ("minute", "swing_up_time_s", "held")} for t in trials]
+
+
+def run_configs(settings: Settings, recipe_file: Path, model: str, seed: int):
+    """twin.train's (ControlConfig, TrainConfig, DDPGConfig) of a trial's run of ``model`` and
+    ``seed`` with the recipe in ``recipe_file``; InputError with what twin.train would refuse."""
+
+    def refused(message: str):  # twin.train's parser would exit; the searcher reports it
+        raise InputError(message)
+
+    parser = train.build_parser()
+    parser.error = refused
+    options = ["--config", str(recipe_file), "--model", model, "--seed", str(seed)]
+    control, config, agent, _ = train.new_run(
+        parser, train.parse_args(parser, [*options, *settings.train_options()])
+    )
+    return control, config, agent
+
+
+def check_base(settings: Settings) -> None:
+    """InputError if twin.train would refuse a trial's run of any model with the base recipe
+    and every drawn field at its lowest, or at its highest (its first or last choice): a
+    recipe is refused here, not in the trials on Ray."""
+    import optuna
+
+    for end in (0, -1):
+        params = {
+            name: bounds[0][end] if len(bounds) == 1 else bounds[-end] for _, name, *bounds in SPACE
+        }
+        recipe = suggest(optuna.trial.FixedTrial(params), settings.base)
+        with tempfile.TemporaryDirectory() as folder:
+            recipes.write(Path(folder) / "recipe.json", recipe)
+            for model in settings.models:
+                try:
+                    run_configs(settings, Path(folder) / "recipe.json", model, settings.first_seed)
+                except InputError as error:
+                    raise InputError(f"--config: {error}") from None
 
 
 def pruner():
@@ -362,6 +396,7 @@ def main(argv: list[str] | None = None):
             base=recipes.named_or_read(args.config),
         )
         cluster.ray_module()
+        check_base(settings)
         study = open_study(args, settings)
         out = args.out / args.study_name
         with cluster.connected(args.address) as ray:

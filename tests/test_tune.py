@@ -113,6 +113,27 @@ def test_the_drawn_fields_go_on_top_of_the_base_recipe_and_replace_its_own():
     assert base["agent"]["gamma"] == 0.98  # the base is left as it was
 
 
+@pytest.mark.parametrize(
+    ("agent", "named"),
+    [
+        ({"memory_size": 0}, "memory_size"),
+        # the drawn penalty at its highest needs a bounded actor output
+        ({"actor_output_bound": None}, "actor_preactivation_penalty"),
+    ],
+)
+def test_a_base_recipe_twin_train_would_refuse_is_refused_before_any_trial(
+    tmp_path, capsys, agent, named
+):
+    base = tmp_path / "base.json"
+    base.write_text(json.dumps({"agent": agent}))
+    with pytest.raises(SystemExit) as refused:
+        tune.main(tiny(tmp_path, "--trials", "1", "--config", str(base)))
+    error = capsys.readouterr().err
+    assert refused.value.code == 2 and error.count("\n") == 1, error
+    assert error.startswith("python -m eval.tune: error: --config") and named in error
+    assert not (tmp_path / "study.db").exists()  # no study was opened
+
+
 def test_a_trial_whose_runs_fail_is_told_failed_and_the_error_raised(local_ray, tmp_path):
     study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}", direction="maximize")
     report = recipes.named_or_read("report")
