@@ -9,29 +9,28 @@ recipe is tuned on are not those of eval.study, 0..N-1) of every model with the 
 (``SPACE``, ``suggest``) on top of the base recipe (``--config``: a named recipe or a recipe
 file, the report's by default; a drawn field replaces the base's), side by side in one Ray
 actor of one core, for M simulated minutes, with a noise-free trial from hanging rest every
-``--eval-every`` simulated minutes; after each,
-the trial's score so far goes to Optuna, whose median pruner stops a trial that falls behind the
-others at the same minute. The score (``score``) is the share of the K × models noise-free
-trials that held, less a tie-break of ``TIE_BREAK`` × their mean swing-up time as a share of the
-trial's length (one that did not hold counts the whole length), so that the held share decides
-and the swing-up time orders equal shares (up to 100 runs a trial); the objective is the score
-of the final trials.
+``--eval-every`` simulated minutes; after each, the trial's score so far goes to Optuna, whose
+median pruner stops a trial that falls behind the others at the same minute. The score
+(``score``) is the share of the K × models noise-free trials that held, less a tie-break of
+``TIE_BREAK`` × their mean swing-up time as a share of the trial's length (one that did not
+hold counts the whole length), so that the held share decides and the swing-up time orders
+equal shares (up to 100 runs a trial); the objective is the score of the final trials.
 
 Ray (eval.cluster) starts on this machine with one trial per core, or ``--address auto``
 joins a cluster. The study lives in an Optuna RDB storage (``--storage``: a SQLite file by
 default, any SQLAlchemy URL otherwise, e.g. ``postgresql://user@host/db``), and only this
 searcher talks to it: a stopped search resumes with the same ``--storage`` and
 ``--study-name`` (``--trials`` more trials), and several searchers (each its own ``--seed``)
-can share one. A study keeps the settings it was started with (models, seeds, minutes, trial
-schedule): its scores are only comparable under them.
+can share one. A study keeps the settings it was started with (base recipe, models, seeds,
+minutes, trial schedule): its scores are only comparable under them.
 
 Writes into ``<out>/<study-name>/``: ``best.json``, the best trial's recipe as a file
 ``python -m twin.train --config`` takes (the base recipe with the drawn fields, its
-``minutes`` included: the schedules of σ and the
-learning rates depend on it); Optuna's plots ``history.png`` (objective per trial),
-``importances.png`` (parameter importances) and ``parallel.png`` (parallel coordinates); and
-per trial ``trial-NNNN/`` with its ``recipe.json`` and its runs (``<model>-seed<k>/``, on the
-machine that ran them; a pruned trial's runs have no final outputs).
+``minutes`` included: the schedules of σ and the learning rates depend on it); Optuna's plots
+``history.png`` (objective per trial), ``importances.png`` (parameter importances) and
+``parallel.png`` (parallel coordinates); and per trial ``trial-NNNN/`` with its ``recipe.json``
+and its runs (``<model>-seed<k>/``, on the machine that ran them; a pruned trial's runs have no
+final outputs).
 """
 
 from __future__ import annotations
@@ -102,6 +101,14 @@ def suggest(trial, base: recipes.Recipe) -> recipes.Recipe:
     for net in ("actor", "critic"):
         agent[f"{net}_lr_final"] = agent[f"{net}_lr_init"] * LR_FINAL_SHARE
     return recipe
+
+
+def space_end(end: int) -> dict:
+    """Every field of ``SPACE`` at its lowest (``end`` 0) or its highest (-1), a choice's first
+    or last, as a trial's params."""
+    return {
+        name: bounds[0][end] if len(bounds) == 1 else bounds[-end] for _, name, *bounds in SPACE
+    }
 
 
 def score(trials: list[dict], eval_seconds: float) -> float:
@@ -183,10 +190,7 @@ def check_base(settings: Settings) -> None:
     import optuna
 
     for end in (0, -1):
-        params = {
-            name: bounds[0][end] if len(bounds) == 1 else bounds[-end] for _, name, *bounds in SPACE
-        }
-        recipe = suggest(optuna.trial.FixedTrial(params), settings.base)
+        recipe = suggest(optuna.trial.FixedTrial(space_end(end)), settings.base)
         with tempfile.TemporaryDirectory() as folder:
             recipes.write(Path(folder) / "recipe.json", recipe)
             for model in settings.models:

@@ -91,20 +91,17 @@ def test_the_score_is_the_held_share_with_the_swing_up_time_as_tie_break():
 
 
 def test_every_drawn_field_is_a_recipe_field():
-    lowest = {
-        name: bounds[0][0] if len(bounds) == 1 else bounds[0] for _, name, *bounds in tune.SPACE
-    }
-    recipe = tune.suggest(optuna.trial.FixedTrial(lowest), recipes.named_or_read("report"))
-    assert recipes.checked(recipe, "the space") == recipe
+    for end in (0, -1):
+        drawn = tune.space_end(end)
+        recipe = tune.suggest(optuna.trial.FixedTrial(drawn), recipes.named_or_read("report"))
+        assert recipes.checked(recipe, "the space") == recipe
+        assert recipe["agent"]["updates_per_step"] == (2, 7)[end]
     assert recipe["agent"]["actor_lr_final"] == pytest.approx(recipe["agent"]["actor_lr_init"] / 10)
 
 
 def test_the_drawn_fields_go_on_top_of_the_base_recipe_and_replace_its_own():
-    lowest = {
-        name: bounds[0][0] if len(bounds) == 1 else bounds[0] for _, name, *bounds in tune.SPACE
-    }
     base = recipes.named_or_read("tracking")
-    recipe = tune.suggest(optuna.trial.FixedTrial(lowest), base)
+    recipe = tune.suggest(optuna.trial.FixedTrial(tune.space_end(0)), base)
     assert (
         recipe["control"] == base["control"] and recipe["control"]["reward"] == "guarded_tracking"
     )
