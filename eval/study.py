@@ -99,8 +99,7 @@ def check_new_runs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     error before any worker starts (a worker would meet it once per run, in its own words)."""
     for model in args.models:
         models.load(model)
-    train_parser = train.build_parser()
-    train_parser.error = lambda message: parser.error(f"--train-arg: {message}")
+    train_parser = train.build_parser(lambda message: parser.error(f"--train-arg: {message}"))
     for model in args.models:
         options = train.parse_args(
             train_parser, new_run_args(args.out, model, 0, args.minutes, args.train_arg)

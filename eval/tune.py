@@ -41,6 +41,7 @@ import json
 import tempfile
 import warnings
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -167,15 +168,15 @@ class TrialRuns:
         return [{k: t[k] for k in ("minute", "swing_up_time_s", "held")} for t in trials]
 
 
+def _refused(message: str) -> NoReturn:
+    """twin.train's parser would exit; the searcher reports it (or Ray, from a trial)."""
+    raise InputError(message)
+
+
 def run_configs(settings: Settings, recipe_file: Path, model: str, seed: int):
     """twin.train's (ControlConfig, TrainConfig, DDPGConfig) of a trial's run of ``model`` and
     ``seed`` with the recipe in ``recipe_file``; InputError with what twin.train would refuse."""
-
-    def refused(message: str):  # twin.train's parser would exit; the searcher reports it
-        raise InputError(message)
-
-    parser = train.build_parser()
-    parser.error = refused
+    parser = train.build_parser(error=_refused)
     options = ["--config", str(recipe_file), "--model", model, "--seed", str(seed)]
     control, config, agent, _ = train.new_run(
         parser, train.parse_args(parser, [*options, *settings.train_options()])

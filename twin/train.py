@@ -27,7 +27,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
+from typing import NoReturn
 
 import twin
 from agents import checkpoint
@@ -97,13 +99,17 @@ EPILOG = f"""exit status:
      saved, and --resume RUN_DIR continues it once the link is back."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.ArgumentParser:
+    """twin.train's parser; ``error`` takes its errors instead of exiting, for a tool that
+    checks the options of runs it starts (eval.study, eval.tune) and reports in its own name."""
     parser = argparse.ArgumentParser(
         prog="python -m twin.train",
         description=__doc__,
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    if error is not None:
+        parser.error = error
     defaults = TrainConfig()
     parser.add_argument(
         "--model",
