@@ -81,6 +81,8 @@ def expected_shapes(config: DDPGConfig, kind: str) -> dict[str, tuple[int, ...]]
             shapes[f"adam.{net}.exp_avg_sq"] = (param_count(sizes),)
         width = ReplayMemory.row_width(config.obs_dim, config.action_dim)
         shapes["memory.data"] = (config.memory_size, width)
+        if config.priority_exponent > 0:
+            shapes["memory.priorities"] = (config.memory_size,)
     return shapes
 
 

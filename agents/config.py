@@ -53,6 +53,11 @@ class DDPGConfig:
     actor_delay: int = 1  # TD3's policy delay: actor and targets step every actor_delay-th update
     n_step: int = 1  # steps of a stored transition's return (agents.memory; report: 1)
     critic_layer_norm: bool = False  # the critics' hidden layers normalised (agents.mlp)
+    # α of prioritised replay, P(i) ∝ (|δ_i| + ε)^α (agents.memory; Schaul et al. 0.6); 0:
+    # uniform (report)
+    priority_exponent: float = 0.0
+    # β of its importance weights at the start, rising linearly to 1 at total_steps (Schaul 0.4)
+    importance_exponent_init: float = 0.4
     # Control steps at the start in which only the critic learns, the actor staying as it
     # started: a prior's actor with a fresh critic (fine-tuning); 0: none (report)
     critic_warmup_steps: int = 0
@@ -154,6 +159,18 @@ class DDPGConfig:
             _is_real(self.target_noise_clip) and self.target_noise_clip > 0,
             "target_noise_clip",
             "> 0",
+        )
+        _require(
+            self,
+            _is_real(self.priority_exponent) and self.priority_exponent >= 0,
+            "priority_exponent",
+            ">= 0",
+        )
+        _require(
+            self,
+            _is_real(self.importance_exponent_init) and 0 <= self.importance_exponent_init <= 1,
+            "importance_exponent_init",
+            "in [0, 1]",
         )
         _require(self, _is_int(self.seed) and self.seed >= 0, "seed", "an int >= 0")
 

@@ -30,6 +30,15 @@ TD3's three parts (Fujimoto et al. 2018) are options of DDPGConfig, all off by d
   critics' on every update. When the actor steps, its gradient still uses q̂_1 before q̂_1's
   step, as above.
 
+`priority_exponent` α > 0 (0 by default) draws the batch by prioritised replay (Schaul et al.
+2016; agents.memory) and weighs each row's error by its importance weight w_i, with β rising
+linearly from `importance_exponent_init` to 1 over total_steps:
+
+    J_q = 1/|B| Σ w_i·(q̂_{w_q}(o_i, a_i) - y_i)²    (the Huber cost likewise)
+
+and gives the memory |δ_i| = |q̂_1(o_i, a_i) - y_i| of critic 1 (the one the actor follows),
+before its step, as the rows' new priorities. J_p stays unweighted, as in the paper's DDPG.
+
 `critic_warmup_steps` N (0 by default): in control steps k < N only the critics step (and the
 soft updates go on; the target actor stays equal to the unchanged actor). A prior's actor
 with a fresh critic would otherwise follow that critic's random gradient away from what it
@@ -113,6 +122,10 @@ class DDPG:
             numpy_params.dtype,
             config.n_step,
             config.gamma,
+            config.priority_exponent,
+        )
+        self.importance_exponent = LinearSchedule(
+            config.importance_exponent_init, 1.0, config.total_steps
         )
         # Views of the actor's parameters: act() needs no copy after an update.
         self.policy = NumpyActor.from_flat(
@@ -147,7 +160,7 @@ class DDPG:
         1 % of an update.
         """
         config, work = self.config, self._work
-        work.fill(self.memory)
+        work.fill(self.memory, self.importance_exponent(step))
         self.update_count += 1
         actor_steps = self.update_count % config.actor_delay == 0
         actor_learns = actor_steps and step >= config.critic_warmup_steps
@@ -167,6 +180,8 @@ class DDPG:
             critic_pass.forward()
             critic_loss += work.critic_cost(i, config.huber_critic_loss)
             critic_pass.backward()
+        if self.memory.prioritized:
+            self.memory.update_priorities(work.rows, work.td_errors[0].numpy())
         if actor_learns:
             work.actor.backward()
 
@@ -259,6 +274,8 @@ class DDPG:
             tensors[f"adam.{name}.exp_avg"] = adam.exp_avg.numpy()
             tensors[f"adam.{name}.exp_avg_sq"] = adam.exp_avg_sq.numpy()
         tensors["memory.data"] = self.memory.data
+        if self.memory.priorities is not None:
+            tensors["memory.priorities"] = self.memory.priorities
         state = {
             "update_count": self.update_count,
             "adam_steps": {name: adam.steps.item() for name, adam in self._adams().items()},
@@ -279,7 +296,8 @@ class DDPG:
             adam.exp_avg.copy_(torch.from_numpy(ckpt.tensors[f"adam.{name}.exp_avg"]))
             adam.exp_avg_sq.copy_(torch.from_numpy(ckpt.tensors[f"adam.{name}.exp_avg_sq"]))
             adam.steps.fill_(ckpt.state["adam_steps"][name])
-        agent.memory.set_state(ckpt.tensors["memory.data"], ckpt.state["memory"])
+        memory = ckpt.tensors["memory.data"], ckpt.state["memory"]
+        agent.memory.set_state(*memory, ckpt.tensors.get("memory.priorities"))
         agent.noise.set_state(ckpt.state["noise"])
         if "target_noise" in ckpt.state:  # files written before the option have none (σ̃ = 0)
             agent.target_noise_rng.bit_generator.state = ckpt.state["target_noise"]
@@ -311,7 +329,8 @@ class _Workspace:
     Built once, so that `update` allocates and slices nothing. `batch_numpy` receives the
     sampled rows [o | a | r | d | o']; `critic_input` is critic 1's fused batch
     [(o, a); (o, p̂(o))], whose first half is critic 2's input; `grad_q` is ∂J/∂q̂_1 for it,
-    whose second half is the constant ∂J_p/∂q̂_1 = -1/|B|.
+    whose second half is the constant ∂J_p/∂q̂_1 = -1/|B|. With prioritised replay `rows` are
+    the sampled rows' indices and `weights` their importance weights.
     """
 
     def __init__(self, agent: DDPG, dtype: torch.dtype) -> None:
@@ -319,6 +338,10 @@ class _Workspace:
         obs_dim, input_dim = memory.obs.stop, memory.obs_action.stop
         self.batch_size = batch_size
         self.batch_numpy = np.zeros((batch_size, memory.data.shape[1]), memory.data.dtype)
+        self.rows = np.zeros(batch_size, np.int64)
+        self.weights_numpy = np.ones(batch_size, memory.data.dtype)
+        self.weights = torch.from_numpy(self.weights_numpy)
+        self.weighted = memory.prioritized
         batch = torch.from_numpy(self.batch_numpy)
         obs, next_obs = batch[:, memory.obs], batch[:, memory.next_obs]
         self.reward = batch[:, memory.reward]
@@ -354,9 +377,15 @@ class _Workspace:
         self._next_qs = [target.y[:, 0] for target in self.target_critics]
         self.next_q = self._next_qs[0] if len(self._next_qs) == 1 else torch.zeros_like(self.target)
 
-    def fill(self, memory: ReplayMemory) -> None:
-        """Sample a batch and lay it out in the network inputs."""
-        memory.sample(len(self.batch_numpy), out=self.batch_numpy)
+    def fill(self, memory: ReplayMemory, importance_exponent: float) -> None:
+        """Sample a batch (by priority if the memory is prioritized, with importance weights
+        for ``importance_exponent``) and lay it out in the network inputs."""
+        if memory.prioritized:
+            _, self.rows[:], self.weights_numpy[:] = memory.sample_prioritized(
+                self.batch_size, importance_exponent, out=self.batch_numpy
+            )
+        else:
+            memory.sample(self.batch_size, out=self.batch_numpy)
         for destination, source in self._copies:
             destination.copy_(source)
 
@@ -379,14 +408,25 @@ class _Workspace:
         return self.next_q
 
     def critic_cost(self, i: int, huber: bool) -> float:
-        """J_q of critic i (after its forward pass), with ∂J_q/∂q̂_i written for its backward."""
+        """J_q of critic i (after its forward pass), with ∂J_q/∂q̂_i written for its backward;
+        each row's share weighted by its importance weight with prioritised replay."""
         td_error = torch.sub(self.q_sampled[i], self.target, out=self.td_errors[i])
         grad = self.grad_q_sampled[i]
         if huber:
             torch.clamp(td_error, -HUBER_DELTA, HUBER_DELTA, out=grad)
             grad.mul_(1.0 / self.batch_size)
+        else:
+            torch.mul(td_error, 2.0 / self.batch_size, out=grad)
+        if self.weighted:
+            grad.mul_(self.weights)
+            costs = (
+                functional.huber_loss(td_error, self.zeros, "none", HUBER_DELTA)
+                if huber
+                else td_error.square()
+            )
+            return costs.dot(self.weights).item() / self.batch_size
+        if huber:
             return functional.huber_loss(td_error, self.zeros, delta=HUBER_DELTA).item()
-        torch.mul(td_error, 2.0 / self.batch_size, out=grad)
         return td_error.dot(td_error).item() / self.batch_size
 
 

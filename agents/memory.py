@@ -1,11 +1,14 @@
 """The circular replay memory M of the report's Alg. (oldest experiences overwritten first),
-optionally holding n-step transitions."""
+optionally holding n-step transitions and drawing batches by priority."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
+
+#: ε of the priorities p = |δ| + ε: a row whose TD error is 0 is still drawn now and then.
+PRIORITY_EPS = 1e-6
 
 
 class ReplayMemory:
@@ -18,6 +21,17 @@ class ReplayMemory:
     r + γ·d·q̃(o_{k+1}, ·).
 
     Batches are drawn uniformly with replacement from the filled rows by a seeded Generator.
+
+    With ``priority_exponent`` α > 0 (a departure from the report, which draws uniformly) rows
+    are drawn by ``sample_prioritized`` instead: proportional prioritised replay (Schaul et al.
+    2016), row i with probability P(i) = p_i^α / Σ_j p_j^α, where p_i = |δ_i| + ε is the last
+    TD error the learner reported for it (``update_priorities``) and a new row gets the largest
+    p seen so far, so that it is drawn at least once soon. The batch comes with the importance
+    weights w_i = (N·P(i))^-β / max_j (N·P(j))^-β over the N filled rows, which undo the bias
+    of the non-uniform draw for β = 1 and scale updates only downwards. The draws are
+    independent (not stratified by segment as in the paper), found by a binary search in the
+    running sum of p^α: one pass over at most |M| floats per batch, which costs a few per cent
+    of an update (``python -m agents.bench``) and needs no sum tree.
 
     With ``n_step`` = n > 1 a row is an n-step transition (a departure from the report, which
     stores one step): o_k, a_k, the return r_{k+1} + γ r_{k+2} + … + γ^{n-1} r_{k+n}, the
@@ -39,9 +53,14 @@ class ReplayMemory:
         dtype: type[np.floating] = np.float32,
         n_step: int = 1,
         gamma: float = 1.0,
+        priority_exponent: float = 0.0,
     ) -> None:
         if n_step < 1:
             raise ValueError(f"ReplayMemory: n_step must be >= 1, got {n_step}")
+        if not priority_exponent >= 0:
+            raise ValueError(
+                f"ReplayMemory: priority_exponent must be >= 0, got {priority_exponent}"
+            )
         self.capacity = capacity
         self.n_step = n_step
         self.gamma = gamma
@@ -56,6 +75,15 @@ class ReplayMemory:
         self.size = 0
         self._rng = np.random.default_rng(seed)
         self._window: list[np.ndarray] = []  # the last steps, not yet stored (n_step > 1)
+        self.priority_exponent = priority_exponent
+        # p_i^α of each row, and the largest p seen, which a new row gets (α > 0 only)
+        self.priorities = np.zeros(capacity) if self.prioritized else None
+        self.max_priority = 1.0
+
+    @property
+    def prioritized(self) -> bool:
+        """Whether batches are drawn by priority (``sample_prioritized``)."""
+        return self.priority_exponent > 0
 
     @staticmethod
     def row_width(obs_dim: int, action_dim: int) -> int:
@@ -113,6 +141,8 @@ class ReplayMemory:
 
     def _store(self, row: np.ndarray) -> None:
         self.data[self.index] = row
+        if self.priorities is not None:
+            self.priorities[self.index] = self.max_priority**self.priority_exponent
         self.index = (self.index + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
@@ -123,6 +153,33 @@ class ReplayMemory:
         rows = self._rng.integers(0, self.size, batch_size)
         return np.take(self.data, rows, axis=0, out=out)
 
+    def sample_prioritized(
+        self, batch_size: int, importance_exponent: float, out: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rows drawn with probability P(i) (with replacement), written into `out` if given;
+        their indices, for ``update_priorities``; and their importance weights for β =
+        ``importance_exponent``."""
+        if self.priorities is None:
+            raise ValueError("ReplayMemory.sample_prioritized: priority_exponent is 0")
+        if self.size == 0:
+            raise ValueError("ReplayMemory.sample_prioritized: the memory is empty")
+        filled = self.priorities[: self.size]
+        running_sum = np.cumsum(filled)
+        total = running_sum[-1]
+        drawn = self._rng.random(batch_size) * total
+        rows = np.minimum(np.searchsorted(running_sum, drawn, side="right"), self.size - 1)
+        # (N·P(i))^-β / (N·P_min)^-β = (P(i) / P_min)^-β
+        weights = (filled[rows] / filled.min()) ** -importance_exponent
+        return np.take(self.data, rows, axis=0, out=out), rows, weights
+
+    def update_priorities(self, rows: np.ndarray, td_errors: np.ndarray) -> None:
+        """p = |δ| + ε for the drawn ``rows`` (a row drawn twice keeps its last δ)."""
+        if self.priorities is None:
+            raise ValueError("ReplayMemory.update_priorities: priority_exponent is 0")
+        priorities = np.abs(td_errors) + PRIORITY_EPS
+        self.priorities[rows] = priorities**self.priority_exponent
+        self.max_priority = max(self.max_priority, float(priorities.max()))
+
     def get_state(self) -> dict[str, Any]:
         """JSON-serialisable bookkeeping; the rows themselves are `data`."""
         return {
@@ -130,13 +187,26 @@ class ReplayMemory:
             "size": self.size,
             "rng": self._rng.bit_generator.state,
             "window": [row.tolist() for row in self._window],
+            "max_priority": self.max_priority,
         }
 
-    def set_state(self, data: np.ndarray, state: dict[str, Any]) -> None:
+    def set_state(
+        self, data: np.ndarray, state: dict[str, Any], priorities: np.ndarray | None = None
+    ) -> None:
+        """The rows, the bookkeeping of ``get_state`` and, if prioritized, the p_i^α."""
         if data.shape != self.data.shape:
             raise ValueError(
                 f"ReplayMemory: data of shape {data.shape} does not fit {self.data.shape}"
             )
+        if (priorities is None) != (self.priorities is None):
+            raise ValueError("ReplayMemory: priorities are given if and only if it is prioritized")
+        if priorities is not None:
+            if priorities.shape != self.priorities.shape:
+                raise ValueError(
+                    f"ReplayMemory: priorities of shape {priorities.shape} do not fit "
+                    f"{self.priorities.shape}"
+                )
+            self.priorities[...] = priorities
         index, size = int(state["index"]), int(state["size"])
         if not (0 <= index < self.capacity and 0 <= size <= self.capacity):
             raise ValueError(f"ReplayMemory: index {index} / size {size} outside {self.capacity}")
@@ -145,3 +215,4 @@ class ReplayMemory:
         self.size = size
         self._rng.bit_generator.state = state["rng"]
         self._window = [np.array(row, self.data.dtype) for row in state.get("window", [])]
+        self.max_priority = float(state.get("max_priority", 1.0))

@@ -52,7 +52,7 @@ def _module(net: MLP) -> nn.Sequential:
 
 class AutogradDDPG:
     """A copy of `agent` (weights, targets, memory and target noise with their RNG states,
-    update count) updated by autograd, TD3's options included."""
+    update count) updated by autograd, TD3's options and prioritised replay included."""
 
     def __init__(self, agent: DDPG) -> None:
         torch.set_num_threads(1)
@@ -64,13 +64,21 @@ class AutogradDDPG:
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters())
         self.critic_optimizers = [torch.optim.Adam(critic.parameters()) for critic in self.critics]
         self.actor_lr, self.critic_lr = agent.actor_lr, agent.critic_lr
+        self.importance_exponent = agent.importance_exponent
         self.memory = copy.deepcopy(agent.memory)
         self.target_noise_rng = copy.deepcopy(agent.target_noise_rng)
         self.update_count = agent.update_count
 
     def update(self, step: int) -> dict[str, float]:
         config, memory = self.config, self.memory
-        batch = torch.from_numpy(memory.sample(config.batch_size))
+        if memory.prioritized:
+            sampled, drawn, weights = memory.sample_prioritized(
+                config.batch_size, self.importance_exponent(step)
+            )
+            weights = torch.from_numpy(weights.astype(sampled.dtype))
+        else:
+            sampled, weights = memory.sample(config.batch_size), None
+        batch = torch.from_numpy(sampled)
         obs, action = batch[:, memory.obs], batch[:, memory.action]
         reward, discount = batch[:, memory.reward], batch[:, memory.discount]
         next_obs = batch[:, memory.next_obs]
@@ -90,12 +98,16 @@ class AutogradDDPG:
             next_q = torch.stack(next_qs).min(0).values
             target = reward + config.gamma * discount * next_q
         critic_losses = []
+        reduction = "mean" if weights is None else "none"
         for critic in self.critics:
             q = critic(torch.cat([obs, action], 1))[:, 0]
             if config.huber_critic_loss:
-                critic_losses.append(functional.huber_loss(q, target, delta=HUBER_DELTA))
+                loss = functional.huber_loss(q, target, reduction, HUBER_DELTA)
             else:
-                critic_losses.append(functional.mse_loss(q, target))
+                loss = functional.mse_loss(q, target, reduction=reduction)
+            critic_losses.append(loss if weights is None else (weights * loss).mean())
+            if weights is not None and critic is self.critics[0]:
+                memory.update_priorities(drawn, (q - target).detach().numpy())
         actor_loss = -self.critics[0](torch.cat([obs, self.actor(obs)], 1)).mean()
         actor_cost = actor_loss
         if config.actor_preactivation_penalty > 0:

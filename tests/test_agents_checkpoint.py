@@ -100,6 +100,21 @@ def test_resume_with_td3s_parts_continues_bit_identically(tmp_path):
     assert resumed.actor_adam.steps.item() == 50 and resumed.critic_adams[1].steps.item() == 101
 
 
+def test_resume_with_prioritised_replay_continues_bit_identically(tmp_path):
+    agent = DDPG(dataclasses.replace(SMALL, priority_exponent=0.6))
+    obs = train(agent, OBS, range(81))
+    agent.memory.update_priorities(np.array([0]), np.array([2.5]))  # the largest p seen
+    path = tmp_path / "state.safetensors"
+    agent.save_training_state(path)
+    assert load_file(path)["memory.priorities"].shape == (SMALL.memory_size,)
+    resumed = DDPG.load_training_state(path)
+    for a in (agent, resumed):
+        train(a, obs, range(81, 101))
+    assert_same_state(agent, resumed)
+    np.testing.assert_array_equal(resumed.memory.priorities, agent.memory.priorities)
+    assert resumed.memory.max_priority == agent.memory.max_priority > 2.5
+
+
 def test_twin_critics_are_saved_loaded_and_started_from(tmp_path):
     agent = DDPG(TD3)
     train(agent, OBS, range(40))

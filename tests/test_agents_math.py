@@ -205,6 +205,8 @@ def filled_agent(config: DDPGConfig, dtype=torch.float32, transitions=300) -> DD
         {"actor_preactivation_penalty": 0.1},
         {"critic_layer_norm": True},
         {"critic_layer_norm": True, "twin_critics": True, "n_step": 3},
+        {"priority_exponent": 0.6},
+        {"priority_exponent": 0.6, "huber_critic_loss": True, "twin_critics": True, "n_step": 3},
         {
             "actor_preactivation_penalty": 0.1,
             "twin_critics": True,
