@@ -37,7 +37,8 @@ linearly from `importance_exponent_init` to 1 over total_steps:
     J_q = 1/|B| Σ w_i·(q̂_{w_q}(o_i, a_i) - y_i)²    (the Huber cost likewise)
 
 and gives the memory |δ_i| = |q̂_1(o_i, a_i) - y_i| of critic 1 (the one the actor follows),
-before its step, as the rows' new priorities. J_p stays unweighted, as in the paper's DDPG.
+before its step, as the rows' new priorities. J_p stays unweighted: the weights correct the
+critic's regression, which the non-uniform draw biases.
 
 `critic_warmup_steps` N (0 by default): in control steps k < N only the critics step (and the
 soft updates go on; the target actor stays equal to the unchanged actor). A prior's actor
