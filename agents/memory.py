@@ -30,8 +30,8 @@ class ReplayMemory:
     weights w_i = (N·P(i))^-β / max_j (N·P(j))^-β over the N filled rows, which undo the bias
     of the non-uniform draw for β = 1 and scale updates only downwards. The draws are
     independent (not stratified by segment as in the paper), found by a binary search in the
-    running sum of p^α: one pass over at most |M| floats per batch, which costs a few per cent
-    of an update (``python -m agents.bench``) and needs no sum tree.
+    running sum of p^α: one pass over the rows held per batch, which needs no sum tree and costs
+    about a tenth of the update rate with 10,000 rows held (``python -m agents.bench``).
 
     With ``n_step`` = n > 1 a row is an n-step transition (a departure from the report, which
     stores one step): o_k, a_k, the return r_{k+1} + γ r_{k+2} + … + γ^{n-1} r_{k+n}, the
@@ -200,17 +200,17 @@ class ReplayMemory:
             )
         if (priorities is None) != (self.priorities is None):
             raise ValueError("ReplayMemory: priorities are given if and only if it is prioritized")
-        if priorities is not None:
-            if priorities.shape != self.priorities.shape:
-                raise ValueError(
-                    f"ReplayMemory: priorities of shape {priorities.shape} do not fit "
-                    f"{self.priorities.shape}"
-                )
-            self.priorities[...] = priorities
+        if priorities is not None and priorities.shape != self.priorities.shape:
+            raise ValueError(
+                f"ReplayMemory: priorities of shape {priorities.shape} do not fit "
+                f"{self.priorities.shape}"
+            )
         index, size = int(state["index"]), int(state["size"])
         if not (0 <= index < self.capacity and 0 <= size <= self.capacity):
             raise ValueError(f"ReplayMemory: index {index} / size {size} outside {self.capacity}")
         self.data[...] = data
+        if priorities is not None:
+            self.priorities[...] = priorities
         self.index = index
         self.size = size
         self._rng.bit_generator.state = state["rng"]
