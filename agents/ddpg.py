@@ -275,7 +275,7 @@ class DDPG:
             tensors[f"adam.{name}.exp_avg"] = adam.exp_avg.numpy()
             tensors[f"adam.{name}.exp_avg_sq"] = adam.exp_avg_sq.numpy()
         tensors["memory.data"] = self.memory.data
-        if self.memory.priorities is not None:
+        if self.memory.prioritized:
             tensors["memory.priorities"] = self.memory.priorities
         state = {
             "update_count": self.update_count,

@@ -30,8 +30,9 @@ class ReplayMemory:
     weights w_i = (N·P(i))^-β / max_j (N·P(j))^-β over the N filled rows, which undo the bias
     of the non-uniform draw for β = 1 and scale updates only downwards. The draws are
     independent (not stratified by segment as in the paper), found by a binary search in the
-    running sum of p^α: one pass over the rows held per batch, which needs no sum tree and costs
-    about a tenth of the update rate with 10,000 rows held (``python -m agents.bench``).
+    running sum of p^α: two passes over the rows held per batch (the running sum and the
+    smallest p^α), which need no sum tree and cost about a tenth of the update rate with
+    10,000 rows held (``python -m agents.bench``).
 
     With ``n_step`` = n > 1 a row is an n-step transition (a departure from the report, which
     stores one step): o_k, a_k, the return r_{k+1} + γ r_{k+2} + … + γ^{n-1} r_{k+n}, the
