@@ -61,10 +61,13 @@ class DDPGConfig:
     # Control steps at the start in which only the critic learns, the actor staying as it
     # started: a prior's actor with a fresh critic (fine-tuning); 0: none (report)
     critic_warmup_steps: int = 0
+    # Signs of the observation's mirror image, one ±1 per feature: each drawn row is mirrored
+    # with probability ½ (agents.memory); (): none (report)
+    mirror_signs: tuple[float, ...] = ()
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("actor_hidden", "critic_hidden"):  # JSON gives lists
+        for name in ("actor_hidden", "critic_hidden", "mirror_signs"):  # JSON gives lists
             if isinstance(getattr(self, name), list):
                 object.__setattr__(self, name, tuple(getattr(self, name)))
         for name in (
@@ -171,6 +174,19 @@ class DDPGConfig:
             _is_real(self.importance_exponent_init) and 0 <= self.importance_exponent_init <= 1,
             "importance_exponent_init",
             "in [0, 1]",
+        )
+        _require(
+            self,
+            self.mirror_signs == ()
+            or (
+                isinstance(self.mirror_signs, tuple)
+                and len(self.mirror_signs) == self.obs_dim
+                and all(
+                    sign in (-1, 1) and not isinstance(sign, bool) for sign in self.mirror_signs
+                )
+            ),
+            "mirror_signs",
+            f"() or obs_dim = {self.obs_dim} signs, each -1 or 1",
         )
         _require(self, _is_int(self.seed) and self.seed >= 0, "seed", "an int >= 0")
 

@@ -45,6 +45,10 @@ soft updates go on; the target actor stays equal to the unchanged actor). A prio
 with a fresh critic would otherwise follow that critic's random gradient away from what it
 knew before the critic has learned anything (fine-tuning, twin.train --init-from).
 
+`mirror_signs` s (empty by default): the memory hands out each drawn row as its mirror image
+(o·s, -a, r, d, o'·s) with probability ½ (agents.memory), so that a plant symmetric under s
+teaches both sides from every experience; the update itself is unchanged.
+
 torch runs with one thread (set in the constructor, for the whole process): these matrices
 are small, and a second thread on a 2-core machine under load made them 6-10 times slower
 (libraries.md).
@@ -124,6 +128,7 @@ class DDPG:
             config.n_step,
             config.gamma,
             config.priority_exponent,
+            np.array(config.mirror_signs) if config.mirror_signs else None,
         )
         self.importance_exponent = LinearSchedule(
             config.importance_exponent_init, 1.0, config.total_steps

@@ -43,6 +43,14 @@ class ReplayMemory:
     d = 0; what waits is then stored with the steps it has. The actions after a_k are the
     behaviour's, not the current policy's: uncorrected n-step returns, as in D4PG, biased
     towards the exploring policy, which for a small n is what they trade for speed.
+
+    With ``mirror_signs`` s (a departure from the report) each drawn row is replaced by its
+    mirror image with probability ½: o and o' multiplied by s feature by feature, a by -1, r
+    and d as they are. For a plant that is symmetric under s (the rig: x -> -x, θ -> -θ, all
+    speeds and commands negated, the reward even in each) the mirror of a transition is a
+    transition it could have made, so every experience teaches both sides (invariant
+    transform experience replay, Lin et al. 2020). Mirrored at the draw, not stored twice:
+    n-step chains and priorities stay those of the rows stored.
     """
 
     def __init__(
@@ -55,6 +63,7 @@ class ReplayMemory:
         n_step: int = 1,
         gamma: float = 1.0,
         priority_exponent: float = 0.0,
+        mirror_signs: np.ndarray | None = None,
     ) -> None:
         if n_step < 1:
             raise ValueError(f"ReplayMemory: n_step must be >= 1, got {n_step}")
@@ -72,6 +81,8 @@ class ReplayMemory:
         self.discount = self.reward + 1
         self.next_obs = slice(self.discount + 1, self.discount + 1 + obs_dim)
         self.data = np.zeros((capacity, self.row_width(obs_dim, action_dim)), dtype=dtype)
+        # What a drawn row is multiplied by to mirror it (None: no mirroring)
+        self.mirror_row = None if mirror_signs is None else self._mirror_row(mirror_signs)
         self.index = 0  # row written by the next add()
         self.size = 0
         self._rng = np.random.default_rng(seed)
@@ -85,6 +96,17 @@ class ReplayMemory:
     def prioritized(self) -> bool:
         """Whether batches are drawn by priority (``sample_prioritized``)."""
         return self.priority_exponent > 0
+
+    def _mirror_row(self, mirror_signs: np.ndarray) -> np.ndarray:
+        signs = np.asarray(mirror_signs, self.data.dtype)
+        if signs.shape != (self.obs.stop,) or not np.isin(signs, (-1, 1)).all():
+            raise ValueError(
+                f"ReplayMemory: mirror_signs must be {self.obs.stop} signs, each -1 or 1, "
+                f"got {mirror_signs}"
+            )
+        row = np.ones(self.data.shape[1], self.data.dtype)
+        row[self.obs], row[self.action], row[self.next_obs] = signs, -1, signs
+        return row
 
     @staticmethod
     def row_width(obs_dim: int, action_dim: int) -> int:
@@ -152,7 +174,7 @@ class ReplayMemory:
         if self.size == 0:
             raise ValueError("ReplayMemory.sample: the memory is empty")
         rows = self._rng.integers(0, self.size, batch_size)
-        return np.take(self.data, rows, axis=0, out=out)
+        return self._mirror_some(np.take(self.data, rows, axis=0, out=out))
 
     def sample_prioritized(
         self, batch_size: int, importance_exponent: float, out: np.ndarray | None = None
@@ -171,7 +193,13 @@ class ReplayMemory:
         rows = np.minimum(np.searchsorted(running_sum, drawn, side="right"), self.size - 1)
         # (N·P(i))^-β / (N·P_min)^-β = (P(i) / P_min)^-β
         weights = (filled[rows] / filled.min()) ** -importance_exponent
-        return np.take(self.data, rows, axis=0, out=out), rows, weights
+        return self._mirror_some(np.take(self.data, rows, axis=0, out=out)), rows, weights
+
+    def _mirror_some(self, batch: np.ndarray) -> np.ndarray:
+        """``batch`` with each row mirrored with probability ½ (in place), if mirroring."""
+        if self.mirror_row is not None:
+            batch[self._rng.random(len(batch)) < 0.5] *= self.mirror_row
+        return batch
 
     def update_priorities(self, rows: np.ndarray, td_errors: np.ndarray) -> None:
         """p = |δ| + ε for the drawn ``rows`` (a row drawn twice keeps its last δ)."""

@@ -207,6 +207,7 @@ def filled_agent(config: DDPGConfig, dtype=torch.float32, transitions=300) -> DD
         {"critic_layer_norm": True, "twin_critics": True, "n_step": 3},
         {"priority_exponent": 0.6},
         {"priority_exponent": 0.6, "huber_critic_loss": True, "twin_critics": True, "n_step": 3},
+        {"mirror_signs": (-1, -1, 1, -1, -1, -1, -1, -1), "priority_exponent": 0.6},
         {
             "actor_preactivation_penalty": 0.1,
             "twin_critics": True,

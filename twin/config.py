@@ -17,6 +17,16 @@ from twin.reward import REWARDS
 #: the integral of x_ref − x over the upright stretch (twin.task), so that a policy can
 #: remove a steady offset from x_ref.
 OBSERVATIONS = {"report": 8, "rod": 9, "integral": 9}
+#: Each observation's mirror image feature by feature (the rig reflected about x = 0: x, θ,
+#: every speed and command, x_ref negated; cos θ and the stated rod length kept), for
+#: mirrored replay (twin.train --mirror): the rig, the safeguards and every reward are even
+#: under it (tests/test_mirror.py).
+_REPORT_MIRROR = (-1, -1, 1, -1, -1, -1, -1, -1)
+MIRROR_SIGNS = {
+    "report": _REPORT_MIRROR,
+    "rod": (*_REPORT_MIRROR, 1),
+    "integral": (*_REPORT_MIRROR, -1),
+}
 
 
 @dataclass(frozen=True)
@@ -93,6 +103,11 @@ class ControlConfig:
     def obs_dim(self) -> int:
         """dim(o), the width of what the agent sees."""
         return OBSERVATIONS[self.observation]
+
+    @property
+    def mirror_signs(self) -> tuple[int, ...]:
+        """The sign of each feature in the observation's mirror image (``MIRROR_SIGNS``)."""
+        return MIRROR_SIGNS[self.observation]
 
     @property
     def dt_s(self) -> float:

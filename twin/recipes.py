@@ -33,6 +33,7 @@ AGENT_SET_BY = {
     "seed": "--seed",
     "dt_s": "the control period (ControlConfig.dt_s)",
     "obs_dim": "--control observation (ControlConfig.obs_dim)",
+    "mirror_signs": "--mirror (the observation's, ControlConfig.mirror_signs)",
 }
 #: The reward's γ (its scale 1 - γ) is the agent's discount.
 CONTROL_SET_BY = {"gamma": "--agent gamma=VALUE (the reward's γ is the agent's)"}

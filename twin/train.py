@@ -88,6 +88,7 @@ TRAIN_OPTIONS = {
     "x_ref_practice_m": "x_ref_practice",
     "x_ref_practice_hold_s": "x_ref_hold",
     "init_from": "init_from",
+    "mirror": "mirror",
 }
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
 EPILOG = f"""exit status:
@@ -186,6 +187,14 @@ def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.Arg
         default=defaults.x_ref_practice_hold_s,
         metavar="S",
         help="seconds each practice x_ref holds",
+    )
+    parser.add_argument(
+        "--mirror",
+        action=argparse.BooleanOptionalAction,
+        default=defaults.mirror,
+        help="mirrored replay: each drawn experience is replaced by its mirror image (x, θ, "
+        "speeds, commands and x_ref negated) with probability 1/2, so that every swing teaches "
+        "both sides; the rig and the reward are symmetric so (agents/README.md)",
     )
     parser.add_argument(
         "--init-from",
@@ -297,6 +306,7 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
     agent = DDPGConfig(
         **args.recipe_agent | prior | dict(args.agent),
         obs_dim=control.obs_dim,
+        mirror_signs=control.mirror_signs if config.mirror else (),
         total_steps=config.steps(control.dt_s),
         seed=config.seed,
         dt_s=control.dt_s,

@@ -71,6 +71,10 @@ class TrainConfig:
     #: The checkpoint the agent starts from (twin.actors.actor_or_run_file): a prior, as on
     #: the rig from what the twin learned; None starts afresh.
     init_from: str | None = None
+    #: Mirrored replay: the agent learns from each drawn experience or its mirror image
+    #: (DDPGConfig.mirror_signs, set to the observation's, ControlConfig.mirror_signs); False:
+    #: as stored (the report).
+    mirror: bool = False
 
     def steps(self, dt_s: float) -> int:
         """The run's training steps at the control period ``dt_s`` (ControlConfig.dt_s)."""
