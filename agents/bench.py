@@ -6,9 +6,10 @@ Both agents start from the same weights and the same memory (random transitions)
 figure is the best of R timings of N updates after a warm-up. Also times `act` (one
 observation, numpy), one training step without an environment (`explore`, `memory.add`,
 `update`), the agent's share of a training step, and the updates with TD3's parts, the
-critics' layer normalisation and prioritised replay (`VARIANTS`), whose cost a recipe with
-several updates per step pays. The memory holds 10,000 rows, about what a 3-minute run fills
-(prioritised replay's draw grows with the rows held).
+critics' layer normalisation, prioritised and mirrored replay and the smoothness penalty
+(`VARIANTS`), whose cost a recipe with several updates per step pays. The memory holds
+10,000 rows, about what a 3-minute run fills (prioritised replay's draw grows with the rows
+held).
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ VARIANTS = {
     "all three": {"twin_critics": True, "actor_delay": 2, "target_noise_sigma": 0.2},
     "critic_layer_norm": {"critic_layer_norm": True},
     "priority_exponent=0.6": {"priority_exponent": 0.6},
+    "mirror_signs (--mirror)": {"mirror_signs": (-1, -1, 1, -1, -1, -1, -1, -1)},
+    "actor_smoothness_penalty=0.1": {"actor_smoothness_penalty": 0.1},
 }
 
 

@@ -44,6 +44,9 @@ class DDPGConfig:
     actor_output_bound: float | None = 1.5  # a = bound·tanh(P y + b); None: linear (report)
     # λ of J_p + λ·mean(u²), u the actor's pre-tanh output; 0: none (report)
     actor_preactivation_penalty: float = 0.0
+    # λ_T of J_p + λ_T·mean_B ‖p̂(o) - p̂(o')‖², a change of action from one step to the next
+    # (CAPS's temporal term, Mysore et al. 2021); 0: none (report)
+    actor_smoothness_penalty: float = 0.0
     critic_grad_clip_norm: float | None = None  # max ‖∇_{w_q} J_q‖₂; None: no clipping (report)
     huber_critic_loss: bool = False  # J_q with Huber (δ = 1); False: squared errors (report)
     updates_per_step: int = 1  # passes of the Alg.'s training part per control step (report: 1)
@@ -135,6 +138,12 @@ class DDPGConfig:
             self,
             _is_real(self.actor_preactivation_penalty) and self.actor_preactivation_penalty >= 0,
             "actor_preactivation_penalty",
+            ">= 0",
+        )
+        _require(
+            self,
+            _is_real(self.actor_smoothness_penalty) and self.actor_smoothness_penalty >= 0,
+            "actor_smoothness_penalty",
             ">= 0",
         )
         _require(

@@ -17,6 +17,13 @@ discount (1, or 0 across a reset); the report's continuing task has d = 1 throug
 bounded actor's pre-tanh output, so that the actor's gradient keeps u off tanh's flat tails
 (a saturated actor does not come back: agents/README.md, "Short runs").
 
+`actor_smoothness_penalty` λ_T > 0 (off by default) adds λ_T·mean_B ‖p̂(o) - p̂(o')‖² to J_p,
+the change of the policy's action from o to its successor o' (CAPS's temporal term, Mysore
+et al. 2021, squared): a policy that flips its command every step goes nowhere from hanging
+rest (agents/README.md, "Short runs"). The actor then runs over the 2|B| rows [o; o'], whose
+second half only carries the penalty's gradient; with the pre-activation penalty too, its
+mean runs over those 2|B| rows.
+
 TD3's three parts (Fujimoto et al. 2018) are options of DDPGConfig, all off by default:
 
 - `twin_critics`: critics q̂_1, q̂_2 with their own targets and Adam; the target is
@@ -180,7 +187,8 @@ class DDPG:
 
         # One pass of critic 1 over [(o, a); (o, p̂_{w_p}(o))]: J_q on the first half, J_p on the
         # second; critic 2 on the (o, a) rows.
-        work.input_policy_action.copy_(work.actor.forward())
+        work.actor.forward()
+        work.input_policy_action.copy_(work.policy_action)
         critic_loss = 0.0
         for i, critic_pass in enumerate(work.critics):
             critic_pass.forward()
@@ -189,6 +197,8 @@ class DDPG:
         if self.memory.prioritized:
             self.memory.update_priorities(work.rows, work.td_errors[0].numpy())
         if actor_learns:
+            if config.actor_smoothness_penalty > 0:
+                work.add_smoothness_gradient(config.actor_smoothness_penalty)
             work.actor.backward()
 
         critic_lr, actor_lr = self.critic_lr(step), self.actor_lr(step)
@@ -375,7 +385,15 @@ class _Workspace:
         self.critics = [critic, *others]
         grad_policy_action = critic.grad_input[:, obs_dim:]  # ∂J_p/∂p̂(o)
         penalty = agent.config.actor_preactivation_penalty
-        self.actor = agent.actor.batch_pass(obs, batch_size, grad_policy_action, penalty)
+        if agent.config.actor_smoothness_penalty > 0:  # the actor over [o; o']
+            actor_input = obs.new_zeros((2 * batch_size, obs_dim))
+            self._copies += [(actor_input[:batch_size], obs), (actor_input[batch_size:], next_obs)]
+            self.grad_policy_action = grad_policy_action
+            self.actor = agent.actor.batch_pass(actor_input, 2 * batch_size, None, penalty)
+            self.action_change = torch.zeros_like(self.actor.y[:batch_size])
+        else:
+            self.actor = agent.actor.batch_pass(obs, batch_size, grad_policy_action, penalty)
+        self.policy_action = self.actor.y[:batch_size]  # p̂(o)
         self.q_sampled = [critic_pass.y[:batch_size, 0] for critic_pass in self.critics]
         self.grad_q_sampled = [grad_q[:batch_size, 0]] + [p.grad_output[:, 0] for p in others]
         self.td_errors = [torch.zeros(batch_size, dtype=dtype) for _ in self.critics]
@@ -394,6 +412,14 @@ class _Workspace:
             memory.sample(self.batch_size, out=self.batch_numpy)
         for destination, source in self._copies:
             destination.copy_(source)
+
+    def add_smoothness_gradient(self, penalty: float) -> None:
+        """The actor's ∂J_p/∂p̂ over [o; o'] with λ_T·mean_B ‖p̂(o) - p̂(o')‖²: the critic's
+        ∂J_p/∂p̂(o) plus 2λ_T/|B|·(p̂(o) - p̂(o')) on the o rows, minus it on the o' rows."""
+        n, y, grad = self.batch_size, self.actor.y, self.actor.grad_output
+        torch.sub(y[:n], y[n:], out=self.action_change)
+        torch.add(self.grad_policy_action, self.action_change, alpha=2 * penalty / n, out=grad[:n])
+        torch.mul(self.action_change, -2 * penalty / n, out=grad[n:])
 
     def smooth_next_action(self, rng: np.random.Generator, config: DDPGConfig) -> None:
         """ã' = clip(p̃(o') + clip(ε̃, -c, c), ±bound), ε̃ ~ N(0, σ̃²), in place of p̃(o')."""

@@ -108,11 +108,20 @@ class AutogradDDPG:
             critic_losses.append(loss if weights is None else (weights * loss).mean())
             if weights is not None and critic is self.critics[0]:
                 memory.update_priorities(drawn, (q - target).detach().numpy())
-        actor_loss = -self.critics[0](torch.cat([obs, self.actor(obs)], 1)).mean()
+        smoothing = config.actor_smoothness_penalty > 0
+        policy_input = torch.cat([obs, next_obs]) if smoothing else obs
+        actions = self.actor(policy_input)
+        policy_action = actions[: len(obs)]
+        actor_loss = -self.critics[0](torch.cat([obs, policy_action], 1)).mean()
         actor_cost = actor_loss
         if config.actor_preactivation_penalty > 0:
-            u = self.actor[:-1](obs)  # the layers before the bound: the pre-tanh output
-            actor_cost = actor_loss + config.actor_preactivation_penalty * u.square().mean()
+            u = self.actor[:-1](policy_input)  # the layers before the bound: the pre-tanh output
+            actor_cost = actor_cost + config.actor_preactivation_penalty * u.square().mean()
+        if smoothing:
+            change = policy_action - actions[len(obs) :]
+            actor_cost = (
+                actor_cost + config.actor_smoothness_penalty * change.square().sum(1).mean()
+            )
         self.update_count += 1
         actor_steps = self.update_count % config.actor_delay == 0
 

@@ -115,6 +115,19 @@ def test_resume_with_prioritised_replay_continues_bit_identically(tmp_path):
     assert resumed.memory.max_priority == agent.memory.max_priority > 2.5
 
 
+def test_resume_with_mirrored_replay_continues_bit_identically(tmp_path):
+    signs = (-1, -1, 1, -1, -1, -1, -1, -1)
+    agent = DDPG(dataclasses.replace(SMALL, mirror_signs=signs))
+    obs = train(agent, OBS, range(81))
+    path = tmp_path / "state.safetensors"
+    agent.save_training_state(path)
+    resumed = DDPG.load_training_state(path)
+    assert resumed.config.mirror_signs == signs
+    for a in (agent, resumed):
+        train(a, obs, range(81, 101))
+    assert_same_state(agent, resumed)
+
+
 def test_twin_critics_are_saved_loaded_and_started_from(tmp_path):
     agent = DDPG(TD3)
     train(agent, OBS, range(40))

@@ -208,6 +208,14 @@ def filled_agent(config: DDPGConfig, dtype=torch.float32, transitions=300) -> DD
         {"priority_exponent": 0.6},
         {"priority_exponent": 0.6, "huber_critic_loss": True, "twin_critics": True, "n_step": 3},
         {"mirror_signs": (-1, -1, 1, -1, -1, -1, -1, -1), "priority_exponent": 0.6},
+        {"actor_smoothness_penalty": 0.5},
+        {
+            "actor_smoothness_penalty": 0.5,
+            "actor_preactivation_penalty": 0.1,
+            "actor_delay": 2,
+            "n_step": 3,
+            "twin_critics": True,
+        },
         {
             "actor_preactivation_penalty": 0.1,
             "twin_critics": True,
