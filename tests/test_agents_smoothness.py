@@ -12,16 +12,7 @@ import pytest
 import torch
 
 from agents import DDPG, DDPGConfig
-
-SMALL = DDPGConfig(
-    seed=6,
-    actor_hidden=(16, 16),
-    critic_hidden=(24, 24),
-    batch_size=32,
-    memory_size=200,
-    actor_lr_init=1e-2,
-    actor_lr_final=1e-2,
-)
+from tests.test_agents_penalty import SMALL  # a small agent whose actor learns fast
 
 
 def flipping_agent(penalty: float) -> tuple[DDPG, np.ndarray, np.ndarray]:
