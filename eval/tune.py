@@ -80,6 +80,7 @@ SPACE = (
     ("agent", "critic_layer_norm", (False, True)),
     ("agent", "actor_preactivation_penalty", (0.0, 1e-3, 1e-2)),
     ("train", "bring_down_after_upright_s", 5.0, 30.0, False),
+    ("train", "mirror", (False, True)),
 )
 LR_FINAL_SHARE = 0.1
 #: The first seed of a trial's runs: the study's agents (eval.study, seeds 0..N-1) stay unseen.
