@@ -3,11 +3,13 @@ TrainConfig fields, each trial on Ray.
 
     python -m eval.tune --trials 40 --seeds 3 --minutes 5 --models long_rod short_rod
     python -m eval.tune --config robust …   # search around a recipe (twin.recipes)
+    python -m eval.tune --draw gamma kappa …  # draw only these; the base keeps the rest
 
 A trial trains K seeds (``--first-seed`` S, S+1, …, S+K-1; 100 by default, so that the seeds a
 recipe is tuned on are not those of eval.study, 0..N-1) of every model with the recipe it draws
 (``SPACE``, ``suggest``) on top of the base recipe (``--config``: a named recipe or a recipe
-file, the report's by default; a drawn field replaces the base's), side by side in one Ray
+file, the report's by default; a drawn field replaces the base's; ``--draw`` names the
+fields drawn, all of ``SPACE`` by default), side by side in one Ray
 actor of one core, for M simulated minutes, with a noise-free trial from hanging rest every
 ``--eval-every`` simulated minutes; after each, the trial's score so far goes to Optuna, whose
 median pruner stops a trial that falls behind the others at the same minute. The score
@@ -21,8 +23,8 @@ joins a cluster. The study lives in an Optuna RDB storage (``--storage``: a SQLi
 default, any SQLAlchemy URL otherwise, e.g. ``postgresql://user@host/db``), and only this
 searcher talks to it: a stopped search resumes with the same ``--storage`` and
 ``--study-name`` (``--trials`` more trials), and several searchers (each its own ``--seed``)
-can share one. A study keeps the settings it was started with (base recipe, models, seeds,
-minutes, trial schedule): its scores are only comparable under them.
+can share one. A study keeps the settings it was started with (base recipe, drawn fields,
+models, seeds, minutes, trial schedule): its scores are only comparable under them.
 
 Writes into ``<out>/<study-name>/``: ``best.json``, the best trial's recipe as a file
 ``python -m twin.train --config`` takes (the base recipe with the drawn fields, its
@@ -82,16 +84,20 @@ SPACE = (
     ("train", "bring_down_after_upright_s", 5.0, 30.0, False),
     ("train", "mirror", (False, True)),
 )
+#: The drawn fields' names, in ``SPACE``'s order (``--draw``: a search draws these or some).
+NAMES = tuple(name for _, name, *_ in SPACE)
 LR_FINAL_SHARE = 0.1
 #: The first seed of a trial's runs: the study's agents (eval.study, seeds 0..N-1) stay unseen.
 FIRST_SEED = 100
 
 
-def suggest(trial, base: recipes.Recipe) -> recipes.Recipe:
+def suggest(trial, base: recipes.Recipe, drawn: tuple[str, ...] = NAMES) -> recipes.Recipe:
     """The recipe an Optuna trial (or ``optuna.trial.FixedTrial`` of a trial's params) draws
-    from ``SPACE``: ``base`` with the drawn fields in place of its own."""
+    from the fields ``drawn`` of ``SPACE``: ``base`` with them in place of its own."""
     recipe = {section: dict(base.get(section, {})) for section in recipes.SECTIONS}
     for section, name, *bounds in SPACE:
+        if name not in drawn:
+            continue
         if len(bounds) == 1:
             value = trial.suggest_categorical(name, bounds[0])
         elif isinstance(bounds[0], int):
@@ -101,15 +107,18 @@ def suggest(trial, base: recipes.Recipe) -> recipes.Recipe:
         recipe[section][name] = value
     agent = recipe["agent"]
     for net in ("actor", "critic"):
-        agent[f"{net}_lr_final"] = agent[f"{net}_lr_init"] * LR_FINAL_SHARE
+        if f"{net}_lr_init" in drawn:
+            agent[f"{net}_lr_final"] = agent[f"{net}_lr_init"] * LR_FINAL_SHARE
     return recipe
 
 
-def space_end(end: int) -> dict:
-    """Every field of ``SPACE`` at its lowest (``end`` 0) or its highest (-1), a choice's first
-    or last, as a trial's params."""
+def space_end(end: int, drawn: tuple[str, ...] = NAMES) -> dict:
+    """The fields ``drawn`` of ``SPACE`` at their lowest (``end`` 0) or their highest (-1), a
+    choice's first or last, as a trial's params."""
     return {
-        name: bounds[0][end] if len(bounds) == 1 else bounds[-end] for _, name, *bounds in SPACE
+        name: bounds[0][end] if len(bounds) == 1 else bounds[-end]
+        for _, name, *bounds in SPACE
+        if name in drawn
     }
 
 
@@ -132,6 +141,7 @@ class Settings:
     eval_every_minutes: float
     eval_seconds: float
     base: recipes.Recipe  # the recipe the drawn fields go on top of (--config)
+    drawn: tuple[str, ...] = NAMES  # the fields of SPACE the trials draw (--draw)
 
     def train_options(self) -> list[str]:
         """twin.train's options of a trial's run, besides model and seed."""
@@ -192,7 +202,8 @@ def check_base(settings: Settings) -> None:
     import optuna
 
     for end in (0, -1):
-        recipe = suggest(optuna.trial.FixedTrial(space_end(end)), settings.base)
+        params = space_end(end, settings.drawn)
+        recipe = suggest(optuna.trial.FixedTrial(params), settings.base, settings.drawn)
         with tempfile.TemporaryDirectory() as folder:
             recipes.write(Path(folder) / "recipe.json", recipe)
             for model in settings.models:
@@ -259,7 +270,7 @@ def search(study, settings: Settings, trials: int, out: Path, ray) -> None:
     def start() -> None:
         nonlocal started
         trial = study.ask()
-        recipe = suggest(trial, settings.base)
+        recipe = suggest(trial, settings.base, settings.drawn)
         folder = out / f"trial-{trial.number:04d}"
         actor = runs_actor.remote(settings, recipe, str(folder))
         running[actor.next_trials.remote()] = (trial, actor, None)
@@ -304,7 +315,7 @@ def write_outputs(study, settings: Settings, out: Path) -> Path | None:
     complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     if not complete:
         return None
-    best = suggest(optuna.trial.FixedTrial(study.best_trial.params), settings.base)
+    best = suggest(optuna.trial.FixedTrial(study.best_trial.params), settings.base, settings.drawn)
     best["train"]["minutes"] = settings.minutes
     recipes.write(out / "best.json", best)
     figures = {
@@ -350,6 +361,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME_OR_FILE",
         help="the base recipe, whose fields the drawn ones replace: one of "
         f"{', '.join(recipes.NAMED)} or a recipe file (twin.train --config)",
+    )
+    parser.add_argument(
+        "--draw",
+        nargs="+",
+        choices=NAMES,
+        default=NAMES,
+        metavar="FIELD",
+        help="the fields the trials draw, the others staying the base recipe's (default: all "
+        f"of them: {', '.join(NAMES)})",
     )
     parser.add_argument(
         "--eval-every",
@@ -400,6 +420,7 @@ def main(argv: list[str] | None = None):
             eval_every_minutes=args.eval_every,
             eval_seconds=args.eval_seconds,
             base=recipes.named_or_read(args.config),
+            drawn=tuple(name for name in NAMES if name in args.draw),
         )
         cluster.ray_module()
         check_base(settings)

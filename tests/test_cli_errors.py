@@ -314,6 +314,7 @@ EVALUATION_CASES = [
     ("eval.tune", ["--eval-every", "0"], "argument --eval-every: must be a float > 0"),
     ("eval.tune", ["--seed", "-1"], "argument --seed: must be an int >= 0"),
     ("eval.tune", [*TUNE, "--models", "middle_rod"], "unknown model 'middle_rod'"),
+    ("eval.tune", [*TUNE, "--draw", "gama"], "argument --draw: invalid choice: 'gama'"),
     ("eval.tune", [*TUNE, "--storage", "bogus://x"], "--storage bogus://x: "),
     (
         "eval.tune",

@@ -110,6 +110,34 @@ def test_the_drawn_fields_go_on_top_of_the_base_recipe_and_replace_its_own():
     assert base["agent"]["gamma"] == 0.98  # the base is left as it was
 
 
+def test_only_the_fields_named_are_drawn_and_the_base_keeps_the_others():
+    base = {"train": {"mirror": True}, "agent": {"updates_per_step": 4, "actor_lr_init": 1e-3}}
+    base = recipes.checked(base, "a base")
+    drawn = ("gamma", "critic_lr_init")
+    params = tune.space_end(-1, drawn)
+    assert params == {"gamma": 0.99, "critic_lr_init": 3e-3}
+    recipe = tune.suggest(optuna.trial.FixedTrial(params), base, drawn)
+    assert recipe["agent"] == {
+        "updates_per_step": 4,  # the base's, not drawn
+        "actor_lr_init": 1e-3,  # nor its final value set
+        "gamma": 0.99,
+        "critic_lr_init": 3e-3,
+        "critic_lr_final": pytest.approx(3e-4),
+    }
+    assert recipe["train"] == {"mirror": True} and recipe["control"] == {}
+
+
+def test_a_search_of_one_field_draws_it_alone_and_keeps_that_setting(local_ray, tmp_path, capsys):
+    study = tune.main(tiny(tmp_path, "--trials", "1", "--config", "robust", "--draw", "kappa"))
+    (trial,) = study.trials
+    assert trial.state is optuna.trial.TrialState.COMPLETE and list(trial.params) == ["kappa"]
+    best = recipes.read(tmp_path / "co3620" / "best.json")
+    assert best["agent"] == {"gamma": 0.98, "kappa": trial.params["kappa"]}
+    with pytest.raises(SystemExit) as refused:  # other fields drawn: another study
+        tune.main(tiny(tmp_path, "--trials", "1", "--config", "robust", "--draw", "gamma"))
+    assert refused.value.code == 2 and "another --study-name" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     ("agent", "named"),
     [
