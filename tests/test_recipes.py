@@ -53,6 +53,13 @@ def test_the_report_recipe_is_the_reports_table_and_30_minutes():
     assert (agent.critic_lr_init, agent.actor_lr_init, agent.batch_size) == (1e-3, 2.5e-3, 64)
 
 
+def test_a_parser_that_read_one_recipe_carries_none_of_it_into_the_next():
+    parser = train.build_parser()
+    train.parse_args(parser, ["--config", "robust", "--minutes", "3"])
+    args = train.parse_args(parser, ["--config", "report"])
+    assert (args.minutes, args.randomize) == (30, None)
+
+
 def test_a_recipe_that_is_neither_named_nor_a_file_names_both_kinds(tmp_path):
     with pytest.raises(InputError, match=r"neither a named recipe \(report.*\) nor a recipe file"):
         recipes.named_or_read(str(tmp_path / "nothing.json"))

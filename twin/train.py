@@ -256,8 +256,9 @@ def parse_args(parser: argparse.ArgumentParser, argv: list[str] | None) -> argpa
         return args
     recipe = recipes.named_or_read(args.config)
     defaults = {TRAIN_OPTIONS[name]: value for name, value in recipe["train"].items()}
-    parser.set_defaults(**defaults)
-    args = parser.parse_args(argv)
+    # argparse keeps what a namespace holds unless the command line sets it; setting them as
+    # the parser's defaults instead would carry them into its next parse of another recipe.
+    args = parser.parse_args(argv, namespace=argparse.Namespace(**defaults))
     args.recipe_agent = recipe["agent"]
     args.recipe_control = recipe["control"]
     return args
