@@ -60,6 +60,16 @@ def test_a_parser_that_read_one_recipe_carries_none_of_it_into_the_next():
     assert (args.minutes, args.randomize) == (30, None)
 
 
+def test_the_fast_recipe_is_the_robust_one_in_3_minutes_with_its_three_levers():
+    parser = train.build_parser()
+    robust = ["--config", "robust", "--minutes", "3", "--mirror"]
+    robust += ["--agent", "updates_per_step=4", "--agent", "n_step=3"]
+    assert (
+        train.new_run(parser, train.parse_args(parser, ["--config", "fast"]))[:3]
+        == (train.new_run(parser, train.parse_args(parser, robust))[:3])
+    )
+
+
 def test_a_recipe_that_is_neither_named_nor_a_file_names_both_kinds(tmp_path):
     with pytest.raises(InputError, match=r"neither a named recipe \(report.*\) nor a recipe file"):
         recipes.named_or_read(str(tmp_path / "nothing.json"))

@@ -51,6 +51,8 @@ Recipe = dict[str, dict[str, object]]
 #: ``guarded_tracking`` reward (a steep position term near x_ref, a cost on every step a
 #: safeguard acts), the ``integral`` observation (∫ (x_ref − x) dt while upright) and x_ref
 #: practised at random steps within ±0.1 m (README, "Reward options, safeguards and x_ref").
+#: ``fast``: the robust one learnt in 3 simulated minutes (issue 11): 4 updates per control
+#: step, 3-step returns and mirrored replay (agents/README.md, "Short runs").
 NAMED: dict[str, Recipe] = {
     "report": {"train": {}, "agent": {}, "control": {}},
     "robust": {"train": {"randomize": "default"}, "agent": {"gamma": 0.98}, "control": {}},
@@ -58,6 +60,11 @@ NAMED: dict[str, Recipe] = {
         "train": {"randomize": "default", "x_ref_practice_m": 0.1},
         "agent": {"gamma": 0.98},
         "control": {"reward": "guarded_tracking", "observation": "integral"},
+    },
+    "fast": {
+        "train": {"randomize": "default", "mirror": True, "minutes": 3.0},
+        "agent": {"gamma": 0.98, "updates_per_step": 4, "n_step": 3},
+        "control": {},
     },
 }
 #: The recipe of a run that names none.
