@@ -75,7 +75,9 @@ def bench_train(minutes: float, sb3_steps: int, model: str) -> dict[str, float]:
     steps = TrainConfig(minutes=minutes).steps(twin.ControlConfig().dt_s)
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        train.main(["--model", model, "--minutes", str(minutes), "--out", out, "--no-progress"])
+        # The report's recipe, one update per step, as the baseline is configured.
+        options = ["--config", "report", "--model", model, "--minutes", str(minutes)]
+        train.main([*options, "--out", out, "--no-progress"])
         ours = steps / (time.perf_counter() - start)
     sb3 = sb3_steps_per_second(sb3_steps, model)
     print(f"{'trainer':<34}{'steps/s':>10}{'vs SB3':>9}")

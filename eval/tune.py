@@ -8,15 +8,15 @@ TrainConfig fields, each trial on Ray.
 A trial trains K seeds (``--first-seed`` S, S+1, …, S+K-1; 100 by default, so that the seeds a
 recipe is tuned on are not those of eval.study, 0..N-1) of every model with the recipe it draws
 (``SPACE``, ``suggest``) on top of the base recipe (``--config``: a named recipe or a recipe
-file, the report's by default; a drawn field replaces the base's; ``--draw`` names the
-fields drawn, all of ``SPACE`` by default), side by side in one Ray
-actor of one core, for M simulated minutes, with a noise-free trial from hanging rest every
+file, the default recipe (twin.recipes.DEFAULT) by default; a drawn field replaces the base's;
+``--draw`` names the fields drawn, all of ``SPACE`` by default), side by side in one Ray actor
+of one core, for M simulated minutes, with a noise-free trial from hanging rest every
 ``--eval-every`` simulated minutes; after each, the trial's score so far goes to Optuna, whose
 median pruner stops a trial that falls behind the others at the same minute. The score
 (``score``) is the share of the K × models noise-free trials that held, less a tie-break of
-``TIE_BREAK`` × their mean swing-up time as a share of the trial's length (one that did not
-hold counts the whole length), so that the held share decides and the swing-up time orders
-equal shares (up to 100 runs a trial); the objective is the score of the final trials.
+``TIE_BREAK`` × their mean swing-up time as a share of the trial's length (one that did not hold
+counts the whole length), so that the held share decides and the swing-up time orders equal
+shares (up to 100 runs a trial); the objective is the score of the final trials.
 
 Ray (eval.cluster) starts on this machine with one trial per core, or ``--address auto``
 joins a cluster. The study lives in an Optuna RDB storage (``--storage``: a SQLite file by

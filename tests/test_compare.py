@@ -70,6 +70,7 @@ def test_closed_loop_replay_of_a_can_training_run(tmp_path):
     small = ["--agent", "actor_hidden=[16,16]", "--agent", "critic_hidden=[32,32]"]
     train.main(
         [
+            *("--config", "report"),  # the nominal rig, as the replay's model
             "--minutes",
             "0.1",
             "--eval-seconds",

@@ -28,7 +28,9 @@ from twin.recorded_run import Recording, RecordingInfo
 from twin.trial import Trial
 from twin.wrap import break_at_wrap
 
-TRAIN = ["--model", "short_rod", "--seed", "1", "--minutes", "0.05", "--eval-every", "0.025"]
+# The report's recipe: the nominal rig, so that only "randomized" has a rig-draws tab.
+TRAIN = ["--config", "report", "--model", "short_rod", "--seed", "1", "--minutes", "0.05"]
+TRAIN += ["--eval-every", "0.025"]
 TRAIN += ["--eval-seconds", "3", "--no-progress"]
 TRAIN += ["--agent", "actor_hidden=[16,16]", "--agent", "critic_hidden=[32,32]"]
 CAN = ["--link", "can", "--ecd", "weight_period_s=1"]

@@ -70,8 +70,9 @@ def test_twin_train_mirror_gives_the_agent_the_observations_signs(observation):
     assert (
         config.mirror and agent.mirror_signs == ControlConfig(observation=observation).mirror_signs
     )
-    _, plain_config, plain, _ = train.new_run(parser, train.parse_args(parser, []))
-    assert not plain_config.mirror and plain.mirror_signs == ()
+    for plain_argv in (["--config", "report"], ["--no-mirror"]):  # the default recipe mirrors
+        _, plain_config, plain, _ = train.new_run(parser, train.parse_args(parser, plain_argv))
+        assert not plain_config.mirror and plain.mirror_signs == ()
 
 
 def test_a_recipe_turns_mirroring_on_and_the_command_line_off(tmp_path):

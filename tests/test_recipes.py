@@ -53,16 +53,24 @@ def test_the_report_recipe_is_the_reports_table_and_30_minutes():
     assert (agent.critic_lr_init, agent.actor_lr_init, agent.batch_size) == (1e-3, 2.5e-3, 64)
 
 
+def test_a_run_that_names_no_recipe_takes_the_fast_one():
+    parser = train.build_parser()
+    assert (
+        train.new_run(parser, train.parse_args(parser, []))[:3]
+        == (train.new_run(parser, train.parse_args(parser, ["--config", "fast"]))[:3])
+    )
+
+
 def test_a_parser_that_read_one_recipe_carries_none_of_it_into_the_next():
     parser = train.build_parser()
-    train.parse_args(parser, ["--config", "robust", "--minutes", "3"])
+    train.parse_args(parser, ["--config", "fast"])
     args = train.parse_args(parser, ["--config", "report"])
-    assert (args.minutes, args.randomize) == (30, None)
+    assert (args.minutes, args.mirror, args.randomize) == (30, False, None)
 
 
 def test_the_fast_recipe_is_the_robust_one_in_3_minutes_with_its_three_levers():
     parser = train.build_parser()
-    robust = ["--config", "robust", "--minutes", "3", "--mirror"]
+    robust = ["--config", "robust", "--minutes", "3", "--mirror", "--checkpoint-every", "1"]
     robust += ["--agent", "updates_per_step=4", "--agent", "n_step=3"]
     assert (
         train.new_run(parser, train.parse_args(parser, ["--config", "fast"]))[:3]
@@ -96,7 +104,8 @@ def test_a_recipes_control_fields_set_the_runs_and_the_options_override_them(tmp
     assert run[2].obs_dim == 9  # the agent's input follows the recipe's observation
     options = ["--config", str(path), "--control", "reward=tracking"]
     assert train.new_run(parser, train.parse_args(parser, options))[0].reward == "tracking"
-    assert train.new_run(parser, train.parse_args(parser, []))[0] == ControlConfig()
+    default = train.new_run(parser, train.parse_args(parser, ["--config", recipes.DEFAULT]))
+    assert train.new_run(parser, train.parse_args(parser, []))[0] == default[0]  # none carried
 
 
 def test_a_recipes_gamma_is_the_rewards(tmp_path):

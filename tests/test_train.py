@@ -441,7 +441,7 @@ def test_override_options_refuse_with_a_parser_error(args, message, capsys, tmp_
 
 def test_the_control_options_reach_the_run_and_its_config(tmp_path):
     parser = train.build_parser()
-    options = ["--control", "reward=guarded", "--control", "safeguards=false"]
+    options = ["--config", "report", "--control", "reward=guarded", "--control", "safeguards=false"]
     args = train.parse_args(parser, [*options, "--agent", "gamma=0.9"])
     control = train.control_config(parser, args)
     assert control == ControlConfig(reward="guarded", safeguards=False, gamma=0.9)

@@ -52,7 +52,8 @@ Recipe = dict[str, dict[str, object]]
 #: safeguard acts), the ``integral`` observation (∫ (x_ref − x) dt while upright) and x_ref
 #: practised at random steps within ±0.1 m (README, "Reward options, safeguards and x_ref").
 #: ``fast``: the robust one learnt in 3 simulated minutes (issue 11): 4 updates per control
-#: step, 3-step returns and mirrored replay (agents/README.md, "Short runs").
+#: step, 3-step returns and mirrored replay (agents/README.md, "Short runs"), a checkpoint
+#: every minute (a run stopped on the rig loses at most one; the checkpoints change nothing).
 NAMED: dict[str, Recipe] = {
     "report": {"train": {}, "agent": {}, "control": {}},
     "robust": {"train": {"randomize": "default"}, "agent": {"gamma": 0.98}, "control": {}},
@@ -62,13 +63,18 @@ NAMED: dict[str, Recipe] = {
         "control": {"reward": "guarded_tracking", "observation": "integral"},
     },
     "fast": {
-        "train": {"randomize": "default", "mirror": True, "minutes": 3.0},
+        "train": {
+            "randomize": "default",
+            "mirror": True,
+            "minutes": 3.0,
+            "checkpoint_every_minutes": 1.0,
+        },
         "agent": {"gamma": 0.98, "updates_per_step": 4, "n_step": 3},
         "control": {},
     },
 }
 #: The recipe of a run that names none.
-DEFAULT = "report"
+DEFAULT = "fast"
 
 
 def read(path: str | os.PathLike) -> Recipe:

@@ -2,20 +2,20 @@
 
     python -m twin.train --model long_rod
 
-One run of T_t = 30 simulated minutes (90,000 steps at 50 Hz) without resets: the safeguards
-keep the cart on the rail. If the hard limit |x| > x_max is hit anyway, the twin resets and the
-run counts it. Writes into ``logs/<run>/``: ``config.json``, ``metrics.jsonl`` (one line per
-simulated minute), periodic checkpoints (``checkpoints/step-NNNNNNN/``, the replay memory
-included, for ``--resume``), the final ``actor.safetensors`` and ``agent.safetensors``, and
-rerun recordings ``train.rrd`` (per-step series, per-minute figures) and ``trials.rrd``
-(the noise-free trials; ``twin.training_log``). ``--link can`` trains through the rig's CAN
-protocol instead (twin/can/README.md); its runs resume as exactly. ``--randomize BOX``
-redraws the rig from an uncertainty box (``twin.boxes``) at every restart (domain
-randomisation); ``--init-from ACTOR_OR_RUN`` fine-tunes from a prior (``initial_agent``);
-``--control FIELD=VALUE`` changes the control framework (``twin.ControlConfig``: a reward
-option of ``twin.reward.REWARDS``, ``safeguards=false``, a threshold).
-``--config RECIPE`` takes the run's defaults from a named recipe or a recipe file
-(twin.recipes).
+One run without resets, of T_t = 3 simulated minutes (9,000 steps at 50 Hz) with the default
+recipe (``fast``, twin.recipes; ``--config report``: the report's 30 minutes, 90,000 steps): the
+safeguards keep the cart on the rail. If the hard limit |x| > x_max is hit anyway, the twin
+resets and the run counts it. Writes into ``logs/<run>/``: ``config.json``, ``metrics.jsonl``
+(one line per simulated minute), periodic checkpoints (``checkpoints/step-NNNNNNN/``, the replay
+memory included, for ``--resume``), the final ``actor.safetensors`` and ``agent.safetensors``,
+and rerun recordings ``train.rrd`` (per-step series, per-minute figures) and ``trials.rrd`` (the
+noise-free trials; ``twin.training_log``). ``--link can`` trains through the rig's CAN protocol
+instead (twin/can/README.md); its runs resume as exactly. ``--randomize BOX`` redraws the rig
+from an uncertainty box (``twin.boxes``) at every restart (domain randomisation); ``--init-from
+ACTOR_OR_RUN`` fine-tunes from a prior (``initial_agent``); ``--control FIELD=VALUE`` changes
+the control framework (``twin.ControlConfig``: a reward option of ``twin.reward.REWARDS``,
+``safeguards=false``, a threshold). ``--config RECIPE`` takes the run's defaults from a named
+recipe or a recipe file (twin.recipes).
 
 Departure from the rig, on by default (``--bring-down-after 0`` turns it off): once the pole
 has been upright for 20 s, the twin is reset to hanging rest, as a teacher would bring the
