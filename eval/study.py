@@ -2,15 +2,15 @@
 
     python -m eval.study --models long_rod short_rod --seeds 5
 
-Each agent is one ``python -m twin.train`` run in ``<out>/<model>-seed<k>/``, run in parallel
-worker processes, or with ``--backend ray`` as Ray tasks of one core each, on this machine or
-a cluster (``--address``, eval.cluster; the runs' folders are then on the machines that ran
-them: an ``--out`` they share lets a study resume anywhere). A stopped study resumes:
-finished runs are kept, interrupted ones continue from their last checkpoint. Writes
-``study.json`` (per agent: the final noise-free trial's swing-up time and whether it held,
-and the mean reward per simulated minute), the figure ``convergence.png`` (mean reward per
-minute with a ±1 std band, one panel per rod, like the report's Fig. convergence), and
-prints a table of successes.
+Each agent is one ``python -m twin.train`` run in ``<out>/<model>-seed<k>/`` with the default
+recipe (twin.recipes; ``--train-arg=--config=report`` for the report's), run in parallel worker
+processes, or with ``--backend ray`` as Ray tasks of one core each, on this machine or a cluster
+(``--address``, eval.cluster; the runs' folders are then on the machines that ran them: an
+``--out`` they share lets a study resume anywhere). A stopped study resumes: finished runs are
+kept, interrupted ones continue from their last checkpoint. Writes ``study.json`` (per agent:
+the final noise-free trial's swing-up time and whether it held, and the mean reward per
+simulated minute), the figure ``convergence.png`` (mean reward per minute with a ±1 std band,
+one panel per rod, like the report's Fig. convergence), and prints a table of successes.
 
 Besides the trainer's own final trial, the study reruns each finished agent's final actor
 (``actor.safetensors``) from hanging rest twice, with the run's ControlConfig and
