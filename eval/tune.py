@@ -16,7 +16,10 @@ median pruner stops a trial that falls behind the others at the same minute. The
 (``score``) is the share of the K × models noise-free trials that held, less a tie-break of
 ``TIE_BREAK`` × their mean swing-up time as a share of the trial's length (one that did not hold
 counts the whole length), so that the held share decides and the swing-up time orders equal
-shares (up to 100 runs a trial); the objective is the score of the final trials.
+shares (up to 100 runs a trial); the objective is the score of the final trials. A new
+study's first trial is the base recipe itself (``base_params``; unless its values lie outside
+``SPACE``), so that the search has it for reference on the same seeds; the searcher prints
+its score beside the best.
 
 Ray (eval.cluster) starts on this machine with one trial per core, or ``--address auto``
 joins a cluster. The study lives in an Optuna RDB storage (``--storage``: a SQLite file by
@@ -120,6 +123,37 @@ def space_end(end: int, drawn: tuple[str, ...] = NAMES) -> dict:
         for _, name, *bounds in SPACE
         if name in drawn
     }
+
+
+def base_params(base: recipes.Recipe, drawn: tuple[str, ...] = NAMES) -> dict | None:
+    """The params of a trial that runs ``base`` itself: its values of the fields ``drawn``
+    (its configurations' defaults where it sets none); None if no trial of ``SPACE`` can (a
+    value outside the space, or learning-rate finals other than ``LR_FINAL_SHARE`` of the
+    initial ones)."""
+    import optuna
+
+    params = {name: _set_in(base, section)[name] for section, name, *_ in SPACE if name in drawn}
+    for _, name, *bounds in SPACE:
+        if name in drawn and not _within(bounds, params[name]):
+            return None
+    ran = suggest(optuna.trial.FixedTrial(params), base, drawn)
+    same = all(_set_in(ran, section) == _set_in(base, section) for section in recipes.SECTIONS)
+    return params if same else None
+
+
+def _set_in(recipe: recipes.Recipe, section: str) -> dict:
+    """The fields of ``section`` as a run of ``recipe`` sets them: the recipe's over the
+    configuration's defaults."""
+    config = recipes.SECTIONS[section]
+    defaults = {f.name: f.default for f in dataclasses.fields(config)}
+    return {**defaults, **recipe.get(section, {})}
+
+
+def _within(bounds: tuple, value) -> bool:
+    """Whether a trial can draw ``value`` from a field's bounds in ``SPACE``."""
+    if len(bounds) == 1:
+        return any(value == choice and type(value) is type(choice) for choice in bounds[0])
+    return bounds[0] <= value <= bounds[1]
 
 
 def score(trials: list[dict], eval_seconds: float) -> float:
@@ -245,6 +279,9 @@ def open_study(args: argparse.Namespace, settings: Settings):
     kept = study.user_attrs.get("settings")
     if kept is None:
         study.set_user_attr("settings", wanted)
+        params = base_params(settings.base, settings.drawn)
+        if params is not None:  # the base itself first: a reference on the trials' seeds
+            study.enqueue_trial(params, user_attrs={"base": True})
     elif kept != wanted:
         raise InputError(
             f"study {args.study_name!r} in {args.storage} runs {kept}, not {wanted}: give "
@@ -436,6 +473,11 @@ def main(argv: list[str] | None = None):
         trial = study.best_trial
         print(f"best: trial {trial.number}, score {trial.value:.4f}, {trial.params}")
         print(f"its recipe: {best} (python -m twin.train --config {best})")
+    for trial in study.trials:
+        if trial.user_attrs.get("base") and trial.state.is_finished():
+            found = "no score" if trial.value is None else f"score {trial.value:.4f}"
+            state = trial.state.name.lower()
+            print(f"the base recipe ({args.config}): trial {trial.number}, {state}, {found}")
     return study
 
 

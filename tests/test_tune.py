@@ -127,15 +127,43 @@ def test_only_the_fields_named_are_drawn_and_the_base_keeps_the_others():
     assert recipe["train"] == {"mirror": True} and recipe["control"] == {}
 
 
-def test_a_search_of_one_field_draws_it_alone_and_keeps_that_setting(local_ray, tmp_path, capsys):
+def test_a_search_of_one_field_runs_the_base_first_draws_the_field_alone_and_keeps_that_setting(
+    local_ray, tmp_path, capsys
+):
     study = tune.main(tiny(tmp_path, "--trials", "1", "--config", "robust", "--draw", "kappa"))
     (trial,) = study.trials
     assert trial.state is optuna.trial.TrialState.COMPLETE and list(trial.params) == ["kappa"]
+    assert trial.params == {"kappa": 0.15} and trial.user_attrs["base"]  # robust's own κ
+    assert "the base recipe (robust): trial 0, complete, score" in capsys.readouterr().out
     best = recipes.read(tmp_path / "co3620" / "best.json")
     assert best["agent"] == {"gamma": 0.98, "kappa": trial.params["kappa"]}
     with pytest.raises(SystemExit) as refused:  # other fields drawn: another study
         tune.main(tiny(tmp_path, "--trials", "1", "--config", "robust", "--draw", "gamma"))
     assert refused.value.code == 2 and "another --study-name" in capsys.readouterr().err
+
+
+def test_the_base_params_are_the_base_recipes_values_of_the_drawn_fields():
+    fast = recipes.named_or_read("fast")
+    params = tune.base_params(fast)
+    assert set(params) == set(tune.NAMES)
+    assert params["updates_per_step"] == 4 and params["n_step"] == 3 and params["mirror"] is True
+    assert params["kappa"] == 0.15 and params["batch_size"] == 64  # DDPGConfig's defaults
+    ran = tune.suggest(optuna.trial.FixedTrial(params), fast)
+    assert all(tune._set_in(ran, s) == tune._set_in(fast, s) for s in recipes.SECTIONS)
+
+
+@pytest.mark.parametrize(
+    ("agent", "drawn"),
+    [
+        ({"updates_per_step": 1}, tune.NAMES),  # below SPACE's 2
+        ({"batch_size": 100}, ("batch_size",)),  # not one of its choices
+        ({"critic_lr_final": 1e-3}, ("critic_lr_init",)),  # a trial's final is a tenth
+    ],
+)
+def test_no_trial_runs_a_base_recipe_outside_the_space(agent, drawn):
+    base = {"train": {}, "agent": agent, "control": {}}
+    assert tune.base_params(base, drawn) is None
+    assert tune.base_params(base, ("kappa",)) == {"kappa": 0.15}  # kept, not drawn: it can
 
 
 @pytest.mark.parametrize(
