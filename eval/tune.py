@@ -256,7 +256,8 @@ def pruner():
 
 
 def open_study(args: argparse.Namespace, settings: Settings):
-    """The study in ``--storage`` under ``--study-name`` (made if new), its sampler seeded
+    """The study in ``--storage`` under ``--study-name`` (made if new, the base recipe queued
+    as its first trial when a trial can run it: ``base_params``), its sampler seeded
     afresh for this searcher; InputError for a storage that cannot be opened or a study
     started with other settings."""
     import optuna
