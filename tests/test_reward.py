@@ -1,12 +1,15 @@
-"""The reward regions C, B, A: values, ranges, boundaries."""
+"""The reward regions C, B, A: values, ranges, boundaries; the options and κ's ramp."""
 
 import math
 
 import numpy as np
 import pytest
 
+import twin
 from twin.config import ControlConfig
 from twin.reward import REWARDS, Region, StepInputs, reward, step_reward
+from twin.safeguard import Safeguard
+from twin.snapshot import get_env_state, set_env_state
 
 CONFIG = ControlConfig()
 SCALE = 1 - CONFIG.gamma  # 0.05
@@ -160,3 +163,43 @@ def test_every_option_keeps_the_regions_and_their_ranges_less_its_penalty(name):
         low, high = {Region.B: (-SCALE, -SCALE / 2), Region.A: (-SCALE / 2, SCALE)}[region]
         low -= 0.5 * SCALE * penalty
         assert low - 1e-12 <= value <= high + 1e-12
+
+
+def test_a_share_of_the_penalty_takes_that_share_of_kappa():
+    guarded = step(theta=2.0, applied=-V_MAX, guarded=True)
+    config = option("guarded")
+    full, region = step_reward(guarded, config)
+    assert step_reward(guarded, config, 0.0) == (step_reward(guarded, CONFIG)[0], region)
+    assert step_reward(guarded, config, 0.25)[0] == pytest.approx(full + 0.75 * 0.5 * SCALE)
+
+
+def test_kappas_ramp_grows_over_the_tasks_steps_across_episodes_and_checkpoints():
+    ramp = option("guarded", guard_penalty_ramp_s=1.0)  # κ reached after 50 steps
+    envs = [twin.make_env("long_rod", config=c, time_limit_s=float("inf")) for c in (ramp, CONFIG)]
+
+    def penalties(steps):
+        """κ (1−γ) share taken in each step: the report's reward less the ramped one's."""
+        found = []
+        for n in range(steps):
+            ramped, report = (env.step(np.ones(1)) for env in envs)  # into the position guard
+            if ramped.observation["safeguard"] != Safeguard.NONE:
+                found.append((n, (report.reward - ramped.reward) / (0.5 * SCALE)))
+            else:
+                assert ramped.reward == report.reward
+        return found
+
+    for env in envs:
+        env.reset()
+    first = penalties(30)
+    for env in envs:  # a new episode goes on counting
+        env.reset()
+    second = penalties(60)
+    assert len(first) >= 5 and len(second) >= 20
+    for n, share in first:
+        assert share == pytest.approx(n / 50)
+    for n, share in second:
+        assert share == pytest.approx(min(1.0, (30 + n) / 50))
+    restored = twin.make_env("long_rod", config=ramp, time_limit_s=float("inf"))
+    restored.reset()
+    set_env_state(restored, get_env_state(envs[0]))
+    assert restored.task.steps_run == 90 and restored.task.penalty_share == 1.0

@@ -53,6 +53,10 @@ class ControlConfig:
     reward: str = "report"
     # κ, the weight of the safeguard penalty of the "guarded" rewards, in units of (1 - γ).
     guard_penalty: float = 0.5
+    # The guarded rewards' κ grows linearly from 0 to guard_penalty over the task's first this
+    # many seconds of control steps (across episodes: training time), so that the cost does not
+    # stand in the way of learning to swing up; 0: κ from the first step [s].
+    guard_penalty_ramp_s: float = 0.0
     # σ_x, the length scale of the "tracking" rewards' position term (twin.reward) [m].
     tracking_scale_m: float = 0.02
     # Not in the report: what the agent sees, by name (OBSERVATIONS); "report" is eq. obs_design.

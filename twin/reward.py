@@ -31,7 +31,9 @@ with e = x_ref - x, v*_S the applied command and clip(v*) the agent's command cl
   what the agent commanded and what was applied (its intervention, 0 to 1 per step).
 - ``guarded_tracking``: ``tracking`` minus the activity penalty of ``guarded``.
 
-With the penalties r lies κ (1-γ) lower at most than the region's range.
+With the penalties r lies κ (1-γ) lower at most than the region's range. With a ramp
+(``guard_penalty_ramp_s`` = R > 0) the penalty of step n of the task (counted over all its
+episodes) is taken min(1, n T_s / R) times: κ grows from 0 over training's first R seconds.
 """
 
 from __future__ import annotations
@@ -139,10 +141,13 @@ REWARDS = {
 }
 
 
-def step_reward(step: StepInputs, config: ControlConfig) -> tuple[float, Region]:
-    """r_{k+1} of the reward ``config.reward`` and the step's region (the report's)."""
+def step_reward(
+    step: StepInputs, config: ControlConfig, penalty_share: float = 1.0
+) -> tuple[float, Region]:
+    """r_{k+1} of the reward ``config.reward`` and the step's region (the report's), its
+    safeguard penalty taken ``penalty_share`` times (κ's ramp, ``guard_penalty_ramp_s``)."""
     option = REWARDS[config.reward]
     value, region = regions(step, config, option.position)
     if option.penalty is not None:
-        value -= option.penalty(step, config)
+        value -= penalty_share * option.penalty(step, config)
     return value, region

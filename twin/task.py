@@ -29,6 +29,9 @@ Choices the report leaves open:
   does not wind up before the pole is caught. With a band (``integral_band_m`` > 0) I_k
   holds while |x_ref_k − x_k| exceeds it, as a PI controller's conditional integration: the
   transient of an x_ref step does not wind it up, only the offset left near x_ref counts.
+- κ's ramp (``guard_penalty_ramp_s``) counts the task's control steps over all its episodes
+  (``steps_run``, kept in checkpoints): in training, the twin's steps since the run began. An
+  evaluation's own task counts its own steps.
 - Reaching |x| > x_max is the rig's hard shutdown: the episode ends as a truncation
   (discount 1), not a terminal state. A terminal value of 0 would exceed the value of hanging
   (region B, about -0.5 to -1), which would reward crashing into the limit.
@@ -109,6 +112,7 @@ class SwingUp(base.Task):
         self.x_ref_m = schedule(0.0) if schedule else 0.0 if practice else float(x_ref_m)
         self.x_ref_next_s = math.inf  # when practice draws the next x_ref
         self.x_error_integral_m_s = 0.0  # I_k of the integral observation
+        self.steps_run = 0  # control steps over all episodes, for κ's ramp
         self.randomize_initial_state = randomize_initial_state
         self.encoders = Encoders(config.x_resolution_m, config.theta_resolution_rad)
         self.v_pll = PLL(config.pll_f0_hz, config.pll_d, config.dt_s)
@@ -161,9 +165,17 @@ class SwingUp(base.Task):
             self.v_star_applied_m_s,
             self.active_safeguard != Safeguard.NONE,
         )
-        self.last_reward, self.region = step_reward(step, c)
+        self.last_reward, self.region = step_reward(step, c, self.penalty_share)
+        self.steps_run += 1
         self.a = a
         physics.set_speed_command(self.v_star_applied_m_s)
+
+    @property
+    def penalty_share(self) -> float:
+        """How much of the safeguard penalty the next step takes: min(1, n T_s / R) at step n
+        with a ramp R (``guard_penalty_ramp_s``), else 1."""
+        ramp_s = self.config.guard_penalty_ramp_s
+        return min(1.0, self.steps_run * self.config.dt_s / ramp_s) if ramp_s > 0 else 1.0
 
     def after_step(self, physics: RigPhysics) -> None:
         self.x_measured_m, self.theta_measured_rad = self.encoders.measure(
@@ -241,7 +253,8 @@ class SwingUp(base.Task):
 
     def get_state(self) -> np.ndarray:
         """Everything the task carries from step to step, for exact checkpoints (with x_ref
-        practice also x_ref and when the next is drawn, with the integral observation I_k)."""
+        practice also x_ref and when the next is drawn, with the integral observation I_k,
+        with κ's ramp the steps run)."""
         return np.array([float(operator.attrgetter(path)(self)) for path in self._state_paths])
 
     def set_state(self, state: np.ndarray) -> None:
@@ -249,8 +262,8 @@ class SwingUp(base.Task):
         if len(state) != len(self._state_paths):
             raise InputError(
                 f"a task state of {len(state)} values, this task has {len(self._state_paths)}: "
-                "was it saved with x_ref practice or the integral observation, and restored "
-                "without, or the other way?"
+                "was it saved with x_ref practice, the integral observation or κ's ramp, and "
+                "restored without, or the other way?"
             )
         for path, value in zip(self._state_paths, state, strict=True):
             owner_path, _, name = path.rpartition(".")
@@ -262,7 +275,8 @@ class SwingUp(base.Task):
     def _state_paths(self) -> tuple[str, ...]:
         practice = ("x_ref_m", "x_ref_next_s") if self.x_ref_practice else ()
         integral = ("x_error_integral_m_s",) if self.config.observation == "integral" else ()
-        return _STATE + practice + integral
+        ramp = ("steps_run",) if self.config.guard_penalty_ramp_s > 0 else ()
+        return _STATE + practice + integral + ramp
 
     def get_termination(self, physics: RigPhysics) -> float | None:
         """Discount 1 (truncation) at the hard shutdown |x| > x_max, else None (continue)."""
