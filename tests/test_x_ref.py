@@ -91,7 +91,7 @@ def test_practice_goes_on_from_a_snapshot_as_it_would_have():
     np.testing.assert_array_equal(practised_x_ref(restored, 0.6), expected)
     plain = twin.make_env("long_rod", time_limit_s=float("inf"))
     plain.reset()
-    with pytest.raises(ValueError, match="saved with x_ref practice or the integral observation"):
+    with pytest.raises(ValueError, match="saved with x_ref practice, the integral observation"):
         set_env_state(plain, snapshot)
 
 
