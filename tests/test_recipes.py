@@ -157,3 +157,12 @@ def test_the_tracking_recipe_is_the_robust_one_with_the_studied_control_options(
     named = train.new_run(parser, train.parse_args(parser, ["--config", "tracking"]))
     assert named == train.new_run(parser, train.parse_args(parser, studied))
     assert named[2].obs_dim == 9
+
+
+def test_the_fast_tracking_recipe_is_the_fast_one_with_the_tracking_ones_options_in_10_minutes():
+    parser = train.build_parser()
+    studied = ["--config", "fast", "--minutes", "10", "--x-ref-practice", "0.1"]
+    studied += ["--control", "reward=guarded_tracking", "--control", "observation=integral"]
+    named = train.new_run(parser, train.parse_args(parser, ["--config", "fast_tracking"]))
+    assert named == train.new_run(parser, train.parse_args(parser, studied))
+    assert named[2].obs_dim == 9 and recipes.NAMED["fast"]["train"]["minutes"] == 3.0

@@ -54,6 +54,19 @@ Recipe = dict[str, dict[str, object]]
 #: ``fast``: the robust one learnt in 3 simulated minutes (issue 11): 4 updates per control
 #: step, 3-step returns and mirrored replay (agents/README.md, "Short runs"), a checkpoint
 #: every minute (a run stopped on the rig loses at most one; the checkpoints change nothing).
+#: ``fast_tracking``: the fast one with the tracking one's reward, observation and practice,
+#: learnt in 10 simulated minutes: the closest to issue 13's targets so far (README, "Reward
+#: options, safeguards and x_ref").
+FAST: Recipe = {
+    "train": {
+        "randomize": "default",
+        "mirror": True,
+        "minutes": 3.0,
+        "checkpoint_every_minutes": 1.0,
+    },
+    "agent": {"gamma": 0.98, "updates_per_step": 4, "n_step": 3},
+    "control": {},
+}
 NAMED: dict[str, Recipe] = {
     "report": {"train": {}, "agent": {}, "control": {}},
     "robust": {"train": {"randomize": "default"}, "agent": {"gamma": 0.98}, "control": {}},
@@ -62,15 +75,11 @@ NAMED: dict[str, Recipe] = {
         "agent": {"gamma": 0.98},
         "control": {"reward": "guarded_tracking", "observation": "integral"},
     },
-    "fast": {
-        "train": {
-            "randomize": "default",
-            "mirror": True,
-            "minutes": 3.0,
-            "checkpoint_every_minutes": 1.0,
-        },
-        "agent": {"gamma": 0.98, "updates_per_step": 4, "n_step": 3},
-        "control": {},
+    "fast": FAST,
+    "fast_tracking": {
+        "train": FAST["train"] | {"minutes": 10.0, "x_ref_practice_m": 0.1},
+        "agent": FAST["agent"],
+        "control": {"reward": "guarded_tracking", "observation": "integral"},
     },
 }
 #: The recipe of a run that names none.
