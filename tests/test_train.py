@@ -186,6 +186,21 @@ def test_a_run_with_x_ref_practice_trains_at_its_steps_and_resumes_bit_identical
     assert deterministic(resumed) == deterministic(run_dir)
 
 
+def test_a_run_of_the_fast_tracking_recipe_with_kappas_ramp_resumes_bit_identically(tmp_path):
+    """The task state of such a run holds x_ref practice, the integral I_k and κ's ramp's count
+    of steps: a run resumed halfway through the ramp takes the same penalties."""
+    run_dir = tmp_path / "run"
+    ramp = ["--control", "guard_penalty_ramp_s=4", "--x-ref-hold", "1"]
+    recipe = ["--config", "fast_tracking", "--model", "short_rod", "--seed", "4"]
+    train.main([*recipe, "--out", str(run_dir), *SHORT, *ramp])
+    saved = json.loads((run_dir / "config.json").read_text())["control"]
+    assert saved["guard_penalty_ramp_s"] == 4 and saved["observation"] == "integral"
+    resumed = resumed_copy(run_dir, tmp_path, "step-0000300")
+    train.main(["--resume", str(resumed), "--no-progress"])
+    assert_same_agent(resumed, run_dir)
+    assert deterministic(resumed) == deterministic(run_dir)
+
+
 def new_agent(argv):
     """The agent a new run with the options ``argv`` starts with."""
     parser = train.build_parser()
