@@ -188,7 +188,7 @@ def test_a_run_with_x_ref_practice_trains_at_its_steps_and_resumes_bit_identical
 
 def test_a_run_of_the_fast_tracking_recipe_with_kappas_ramp_resumes_bit_identically(tmp_path):
     """The task state of such a run holds x_ref practice, the integral I_k and κ's ramp's count
-    of steps: a run resumed halfway through the ramp takes the same penalties."""
+    of steps: a run resumed before the ramp ends (3 s into 4) takes the same penalties."""
     run_dir = tmp_path / "run"
     ramp = ["--control", "guard_penalty_ramp_s=4", "--x-ref-hold", "1"]
     recipe = ["--config", "fast_tracking", "--model", "short_rod", "--seed", "4"]
