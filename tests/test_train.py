@@ -118,6 +118,15 @@ def deterministic(run):
     return [strip(json.loads(t)) for t in (run / "metrics.jsonl").read_text().splitlines()]
 
 
+def assert_resumes_bit_identically(run_dir, tmp_path, last_checkpoint):
+    """The finished run in ``run_dir``, resumed from its checkpoint before ``last_checkpoint``,
+    ends with the same agent and the same metrics."""
+    resumed = resumed_copy(run_dir, tmp_path, last_checkpoint)
+    train.main(["--resume", str(resumed), "--no-progress"])
+    assert_same_agent(resumed, run_dir)
+    assert deterministic(resumed) == deterministic(run_dir)
+
+
 def test_a_direct_step_makes_the_agents_updates_per_step():
     config = train.TrainConfig(model="short_rod", minutes=0.1)
     agent = DDPG(DDPGConfig(batch_size=2, updates_per_step=4))
@@ -142,10 +151,7 @@ def test_a_run_by_trials_pauses_at_each_trial_and_a_run_left_there_writes_no_out
 
 
 def test_resume_continues_bit_identically(run_dir, tmp_path):
-    resumed = resumed_copy(run_dir, tmp_path, "step-0000300")
-    train.main(["--resume", str(resumed), "--no-progress"])
-    assert_same_agent(resumed, run_dir)
-    assert deterministic(resumed) == deterministic(run_dir)
+    assert_resumes_bit_identically(run_dir, tmp_path, "step-0000300")
 
 
 def test_a_randomized_run_redraws_the_rig_at_each_restart_and_resumes_bit_identically(
@@ -163,10 +169,7 @@ def test_a_randomized_run_redraws_the_rig_at_each_restart_and_resumes_bit_identi
     assert all(0.95 * 0.135 <= length <= 1.05 * 0.135 for length in lengths)
     samples = logged_samples(run_dir / "train.rrd")
     assert all(samples[f"/rig/{name}"] == len(draws) for name in boxes.DEFAULT.parameters)
-    resumed = resumed_copy(run_dir, tmp_path, "step-0000300")
-    train.main(["--resume", str(resumed), "--no-progress"])
-    assert_same_agent(resumed, run_dir)
-    assert deterministic(resumed) == deterministic(run_dir)
+    assert_resumes_bit_identically(run_dir, tmp_path, "step-0000300")
 
 
 def test_a_run_with_x_ref_practice_trains_at_its_steps_and_resumes_bit_identically(tmp_path):
@@ -180,10 +183,7 @@ def test_a_run_with_x_ref_practice_trains_at_its_steps_and_resumes_bit_identical
     x_ref = memory.data[: memory.size, 6] * ControlConfig().x_max_m  # o_k's x_ref / x_max
     assert (x_ref[:25] == 0).all()  # the first hold, 0.5 s: the swing-up from rest at 0
     assert len(np.unique(x_ref)) >= 6 and np.abs(x_ref).max() <= 0.08 + 1e-7  # 6 s of holds
-    resumed = resumed_copy(run_dir, tmp_path, "step-0000150")
-    train.main(["--resume", str(resumed), "--no-progress"])
-    assert_same_agent(resumed, run_dir)
-    assert deterministic(resumed) == deterministic(run_dir)
+    assert_resumes_bit_identically(run_dir, tmp_path, "step-0000150")
 
 
 def test_a_run_of_the_fast_tracking_recipe_with_kappas_ramp_resumes_bit_identically(tmp_path):
@@ -195,10 +195,7 @@ def test_a_run_of_the_fast_tracking_recipe_with_kappas_ramp_resumes_bit_identica
     train.main([*recipe, "--out", str(run_dir), *SHORT, *ramp])
     saved = json.loads((run_dir / "config.json").read_text())["control"]
     assert saved["guard_penalty_ramp_s"] == 4 and saved["observation"] == "integral"
-    resumed = resumed_copy(run_dir, tmp_path, "step-0000300")
-    train.main(["--resume", str(resumed), "--no-progress"])
-    assert_same_agent(resumed, run_dir)
-    assert deterministic(resumed) == deterministic(run_dir)
+    assert_resumes_bit_identically(run_dir, tmp_path, "step-0000300")
 
 
 def new_agent(argv):
@@ -337,10 +334,7 @@ def test_a_randomized_can_run_redraws_the_dsps_twin_and_resumes_bit_identically(
     samples = logged_samples(run_dir / "train.rrd")
     # metrics.jsonl has the training minutes' draws; train.rrd also those of the deployment
     assert samples["/rig/servo_delay_s"] >= len(draws)
-    resumed = resumed_copy(run_dir, tmp_path, "step-0000120")
-    train.main(["--resume", str(resumed), "--no-progress"])
-    assert_same_agent(resumed, run_dir)
-    assert deterministic(resumed) == deterministic(run_dir)
+    assert_resumes_bit_identically(run_dir, tmp_path, "step-0000120")
 
 
 def test_a_state_of_arrays_and_json_values_reads_back_as_written(tmp_path):
