@@ -67,19 +67,20 @@ FAST: Recipe = {
     "agent": {"gamma": 0.98, "updates_per_step": 4, "n_step": 3},
     "control": {},
 }
+TRACKING: Recipe = {
+    "train": {"randomize": "default", "x_ref_practice_m": 0.1},
+    "agent": {"gamma": 0.98},
+    "control": {"reward": "guarded_tracking", "observation": "integral"},
+}
 NAMED: dict[str, Recipe] = {
     "report": {"train": {}, "agent": {}, "control": {}},
     "robust": {"train": {"randomize": "default"}, "agent": {"gamma": 0.98}, "control": {}},
-    "tracking": {
-        "train": {"randomize": "default", "x_ref_practice_m": 0.1},
-        "agent": {"gamma": 0.98},
-        "control": {"reward": "guarded_tracking", "observation": "integral"},
-    },
+    "tracking": TRACKING,
     "fast": FAST,
     "fast_tracking": {
-        "train": FAST["train"] | {"minutes": 10.0, "x_ref_practice_m": 0.1},
-        "agent": FAST["agent"],
-        "control": {"reward": "guarded_tracking", "observation": "integral"},
+        "train": FAST["train"] | TRACKING["train"] | {"minutes": 10.0},
+        "agent": FAST["agent"] | TRACKING["agent"],
+        "control": FAST["control"] | TRACKING["control"],
     },
 }
 #: The recipe of a run that names none.
