@@ -1,14 +1,16 @@
 """A reward option over θ and ω̂ (the report's Fig. reward_gradient), and what the options
 change (twin.reward.REWARDS, each written with its equation in twin.reward's docstring).
 
-    python -m eval.reward_map [--reward report] [--x-error-m 0] [--out logs/reward_map.png]
+    python -m eval.reward_map [--reward report] [--x-error-m 0] [--model long_rod]
+                              [--out logs/reward_map.png]
 
 Two figures. The map (``--out``): the reward ``--reward`` and its gradient over θ and ω̂ for a
 feasible command (regions B and A), the cart at x_ref − x = ``--x-error-m`` (0: at x_ref) and
 no safeguard acting. At x_ref every option's map is the report's: ``tracking`` differs in
 region A only beside x_ref, the penalties only in a step a safeguard set. The shaded band
 |ω̂| ≥ ω_safe+ is where the angular-speed safeguard takes over; the hatched area is region A,
-where the reward asks for small |ω̂| near the top.
+where the reward asks for small |ω̂| near the top. The energy term of
+``guarded_tracking_energy`` in region B takes its ω0 = √(g/l) from ``--model``.
 
 Beside it, ``<out>_options.png``: (a) region A's reward against x_ref − x at θ = 0, ω̂ = 0,
 v* = 0, one line per position term (report's, tracking's); (b) what the safeguard penalties
@@ -28,20 +30,29 @@ import numpy as np
 
 from twin.cli import number, user_errors_reported
 from twin.config import ControlConfig
+from twin.environment import make_physics
 from twin.figures import save_figure
 from twin.files import LOGS_DIR
 from twin.reward import REWARDS, StepInputs, step_reward
 
 
 def reward_grid(
-    config: ControlConfig, x_error_m: float = 0.0, n_theta: int = 241, n_omega: int = 201
+    config: ControlConfig,
+    x_error_m: float = 0.0,
+    omega0_rad_s: float = 0.0,
+    n_theta: int = 241,
+    n_omega: int = 201,
 ):
     """θ, ω̂ axes, the reward ``config.reward`` and its region on their grid (v* = v*_S = 0,
-    x_ref = 0, x = -x_error_m, no safeguard acting)."""
+    x_ref = 0, x = -x_error_m, no safeguard acting, the pendulum's ω0 as given)."""
     theta = np.linspace(-np.pi, np.pi, n_theta)
     omega = np.linspace(-1.25, 1.25, n_omega) * config.omega_safe_plus_rad_s
     values = [
-        [step_reward(StepInputs(0.0, t, w, -x_error_m, 0.0), config) for t in theta] for w in omega
+        [
+            step_reward(StepInputs(0.0, t, w, -x_error_m, 0.0, omega0_rad_s=omega0_rad_s), config)
+            for t in theta
+        ]
+        for w in omega
     ]
     r = np.array([[value for value, _ in row] for row in values])
     region = np.array([[int(region) for _, region in row] for row in values])
@@ -87,8 +98,10 @@ def shared_lines(curves: dict[str, np.ndarray]) -> list[tuple[str, np.ndarray]]:
     return [(", ".join(names), values) for names, values in lines]
 
 
-def plot_reward_map(path: Path, config: ControlConfig, x_error_m: float = 0.0) -> None:
-    theta, omega, r, region = reward_grid(config, x_error_m)
+def plot_reward_map(
+    path: Path, config: ControlConfig, x_error_m: float = 0.0, omega0_rad_s: float = 0.0
+) -> None:
+    theta, omega, r, region = reward_grid(config, x_error_m, omega0_rad_s)
     d_omega, d_theta = np.gradient(r, omega, theta)
     # Arrows in axes normalised to θ/π and ω̂/ω_safe+, so both directions show; none across
     # the jump between regions B and A, where the gradient does not exist.
@@ -171,13 +184,17 @@ def main(argv: list[str] | None = None) -> tuple[Path, Path]:
     parser.add_argument(
         "--x-error-m", type=number(float), default=0.0, help="x_ref − x of the map [m]"
     )
+    parser.add_argument(
+        "--model", default="long_rod", help="model name or MJCF path: the energy term's ω0"
+    )
     parser.add_argument("--out", type=Path, default=LOGS_DIR / "reward_map.png")
     args = parser.parse_args(argv)
     config = ControlConfig(reward=args.reward)
     paths = args.out, options_path(args.out)
     with user_errors_reported(parser):
+        omega0_rad_s = make_physics(args.model).swing_frequency_rad_s()
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        plot_reward_map(paths[0], config, args.x_error_m)
+        plot_reward_map(paths[0], config, args.x_error_m, omega0_rad_s)
         plot_options(paths[1], config)
     print(*paths, sep="\n")
     return paths

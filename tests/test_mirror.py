@@ -28,6 +28,7 @@ def commands(seed: int) -> np.ndarray:
         ("integral", "tracking"),
         ("report", "guarded"),
         ("integral", "guarded_tracking"),
+        ("integral", "guarded_tracking_energy"),
     ],
 )
 def test_mirrored_commands_give_mirrored_observations_and_equal_rewards(observation, reward):
@@ -57,6 +58,7 @@ def test_mirrored_commands_give_mirrored_observations_and_equal_rewards(observat
 
 def test_the_rewards_compared_are_all_of_them_and_each_observation_has_its_signs():
     rewards = {"report", "guard_gap", "tracking", "guarded", "guarded_tracking"}
+    rewards.add("guarded_tracking_energy")
     assert set(REWARDS) == rewards  # a new reward: add it to the comparison above
     for name, width in OBSERVATIONS.items():
         assert len(ControlConfig(observation=name).mirror_signs) == width

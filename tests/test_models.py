@@ -8,6 +8,7 @@ import pytest
 
 from twin import models
 from twin.cli import InputError
+from twin.environment import make_physics
 
 # Speed-loop figures documented in models/README.md (measured with twin.models defaults).
 SERVO_T63_RANGE_S = (0.020, 0.030)  # measured 0.025 s, both rods
@@ -188,6 +189,22 @@ def test_free_swing_decays_visibly_over_twenty_periods(name):
     # The stiff PI servo alone barely damps (measured 0.27 % / 0.74 % per period; a P-type
     # velocity actuator took 14 % / 23 %, recipe-findings §5).
     assert free_swing_decay_per_period(frictionless) < 0.01
+
+
+@pytest.mark.parametrize("name, length_m", [("long_rod", 0.29), ("short_rod", 0.135)])
+def test_the_swing_frequency_is_the_twins_small_swing_frequency(name, length_m):
+    omega0_rad_s = make_physics(name).swing_frequency_rad_s()
+    assert omega0_rad_s == pytest.approx(math.sqrt(9.81 / length_m))
+    model = models.variant(name, hinge_damping_nms=0.0, hinge_friction_nm=0.0)
+    data = mujoco.MjData(model)
+    data.qpos[1] = math.pi - 0.05
+    deviation = []
+    for _ in range(5000):
+        mujoco.mj_step(model, data)
+        deviation.append(math.remainder(data.qpos[1] - math.pi, 2 * math.pi))
+    crossings = np.flatnonzero(np.diff(np.sign(deviation)) > 0) * model.opt.timestep
+    period_s = np.mean(np.diff(crossings))
+    assert 2 * math.pi / period_s == pytest.approx(omega0_rad_s, rel=0.005)
 
 
 def test_end_stops_hold_the_cart_just_beyond_x_max():

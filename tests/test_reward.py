@@ -15,6 +15,7 @@ CONFIG = ControlConfig()
 SCALE = 1 - CONFIG.gamma  # 0.05
 V_MAX, X_MAX, W_SAFE = CONFIG.v_max_m_s, CONFIG.x_max_m, CONFIG.omega_safe_plus_rad_s
 THRESH = CONFIG.theta_thresh_rad
+OMEGA0 = math.sqrt(9.81 / 0.29)  # the long rod's √(g/l)
 
 
 def r(v=0.0, theta=0.0, omega=0.0, x=0.0, x_ref=0.0):
@@ -72,7 +73,7 @@ def option(name, **fields):
 
 def step(v=0.0, theta=0.0, omega=0.0, x=0.0, x_ref=0.0, applied=None, guarded=False):
     applied = min(max(v, -V_MAX), V_MAX) if applied is None else applied
-    return StepInputs(v, theta, omega, x, x_ref, applied, guarded)
+    return StepInputs(v, theta, omega, x, x_ref, applied, guarded, OMEGA0)
 
 
 def test_the_report_option_is_the_reports_reward():
@@ -143,10 +144,70 @@ def test_guarded_tracking_is_tracking_less_the_activity_penalty():
     assert step_reward(state, config)[0] == pytest.approx(tracking - 0.5 * SCALE)
 
 
+def energy(theta, omega):
+    """e = ω̂²/(2 ω0²) + cos θ, the pole's energy in units of m g l."""
+    return 0.5 * (omega / OMEGA0) ** 2 + math.cos(theta)
+
+
+def test_the_energy_term_is_the_height_at_rest_and_the_energy_in_a_swing():
+    config = option("guarded_tracking_energy")
+    tracking = option("guarded_tracking")
+    for theta in np.linspace(THRESH + 1e-6, math.pi, 50):  # at rest: the report's cos θ
+        at_rest = step(theta=theta)
+        assert step_reward(at_rest, config)[0] == pytest.approx(step_reward(at_rest, tracking)[0])
+    # Through the bottom with the energy of resting upright: B's best, -(1-γ)/2.
+    swing = math.sqrt(4) * OMEGA0  # e = 2 - 1 = 1
+    assert step_reward(step(theta=math.pi, omega=swing), config) == (
+        pytest.approx(-SCALE / 2),
+        Region.B,
+    )
+    assert step_reward(step(theta=math.pi, omega=swing), tracking)[0] == pytest.approx(-SCALE)
+    # Half that speed at the bottom, e = -0.5; 1.5 times the upright energy, e = 1.5 -> ε = 0.5.
+    assert step_reward(step(theta=math.pi, omega=swing / 2), config)[0] == pytest.approx(
+        0.25 * SCALE * (-0.5 - 3)
+    )
+    over = step(theta=math.pi / 2, omega=OMEGA0 * math.sqrt(3))
+    assert energy(math.pi / 2, over.omega_hat_rad_s) == pytest.approx(1.5)
+    assert step_reward(over, config)[0] == pytest.approx(0.25 * SCALE * (0.5 - 3))
+    # Far beyond: ε bottoms out at -1, B's range holds.
+    assert step_reward(step(theta=2.0, omega=10 * OMEGA0), config)[0] == pytest.approx(-SCALE)
+    # A and C are guarded_tracking's, and the guard penalty stays.
+    for state in (step(theta=0.3, omega=2.0, x=0.01), step(v=0.9, theta=2.0, omega=5.0)):
+        assert step_reward(state, config) == step_reward(state, tracking)
+    guarded = step(theta=2.0, omega=3.0, applied=0.0, guarded=True)
+    free = step(theta=2.0, omega=3.0)
+    assert step_reward(guarded, config)[0] == pytest.approx(
+        step_reward(free, config)[0] - 0.5 * SCALE
+    )
+
+
+def test_the_energy_term_pays_a_swings_gain_of_energy_where_the_height_does_not():
+    """A swing that gains energy gets the energy term's reward at once, at every angle: a swing
+    from hanging to the top's energy, passing the bottom, is worth more at the bottom."""
+    config = option("guarded_tracking_energy")
+    low, high = (step(theta=math.pi, omega=w * OMEGA0) for w in (1.0, 1.8))
+    assert step_reward(high, config)[0] > step_reward(low, config)[0]
+    assert step_reward(high, CONFIG)[0] == step_reward(low, CONFIG)[0]  # the height: the same
+
+
+def test_the_energy_term_needs_the_pendulums_frequency():
+    config = option("guarded_tracking_energy")
+    with pytest.raises(ValueError, match="needs the pendulum's ω0"):
+        step_reward(StepInputs(0.0, 2.0, 1.0, 0.0, 0.0), config)
+    assert step_reward(StepInputs(0.0, 0.1, 1.0, 0.0, 0.0), config)[1] is Region.A  # unused
+
+
 def test_an_unknown_reward_names_the_known_ones():
     with pytest.raises(ValueError, match="unknown reward 'best'; known: report, tracking"):
         ControlConfig(reward="best")
-    assert set(REWARDS) == {"report", "tracking", "guarded", "guard_gap", "guarded_tracking"}
+    assert set(REWARDS) == {
+        "report",
+        "tracking",
+        "guarded",
+        "guard_gap",
+        "guarded_tracking",
+        "guarded_tracking_energy",
+    }
 
 
 @pytest.mark.parametrize("name", sorted(REWARDS))

@@ -76,3 +76,19 @@ def test_the_penalties_against_the_gap(drawn):
     assert (none == 0).all()
     assert penalty["guarded"][1] == pytest.approx(np.full_like(gap_m_s, full))
     assert penalty["guard_gap"][1] == pytest.approx(full * gap_m_s / (2 * config.v_max_m_s))
+
+
+def test_the_energy_map_differs_from_guarded_trackings_in_a_swing_through_region_b_only():
+    energy, tracking = (
+        ControlConfig(reward=name) for name in ("guarded_tracking_energy", "guarded_tracking")
+    )
+    omega0_rad_s = 5.8
+    theta, omega, r, region = reward_map.reward_grid(energy, 0.0, omega0_rad_s, n_theta=61)
+    _, _, r_tracking, _ = reward_map.reward_grid(tracking, 0.0, omega0_rad_s, n_theta=61)
+    in_b, still = region == Region.B, np.abs(omega)[:, None] < 1e-9
+    assert (r[~in_b] == r_tracking[~in_b]).all()
+    assert np.allclose(r[in_b & still], r_tracking[in_b & still])
+    assert (r[in_b & ~still] != r_tracking[in_b & ~still]).mean() > 0.9
+    i, j = 150, 5
+    step = StepInputs(0.0, theta[j], omega[i], 0.0, 0.0, omega0_rad_s=omega0_rad_s)
+    assert (r[i, j], region[i, j]) == step_reward(step, energy)

@@ -31,6 +31,7 @@ class RigPhysics(mujoco.Physics):
         self._servo_lead_s = -model.actuator_biasprm[servo, 2] / model.actuator_gainprm[servo, 0]
         self._servo_history = int(model.actuator_history[servo, 0])
         self._theta_offset_rad = models.theta_offset_rad(model.ptr)
+        self._omega0_rad_s = math.sqrt(-model.opt.gravity[2] / models.rod_length_m(model.ptr))
 
     def cart_position_m(self) -> float:
         return float(self.data.qpos[self._x_adr])
@@ -44,6 +45,11 @@ class RigPhysics(mujoco.Physics):
 
     def pole_angular_velocity_rad_s(self) -> float:
         return float(self.data.qvel[self._omega_adr])
+
+    def swing_frequency_rad_s(self) -> float:
+        """ω0 = √(g/l), the small-swing frequency of the pole as a point mass at the weight's
+        height l (the rod and the weight's size add under 0.2 %)."""
+        return self._omega0_rad_s
 
     def theta_encoder_offset_rad(self) -> float:
         """How far this rig's angle encoder is mounted off: it reads θ + offset (the model's)."""

@@ -30,6 +30,13 @@ with e = x_ref - x, v*_S the applied command and clip(v*) the agent's command cl
 - ``guard_gap``: the report's r minus κ (1-γ) |clip(v*) - v*_S| / (2 v_max), the gap between
   what the agent commanded and what was applied (its intervention, 0 to 1 per step).
 - ``guarded_tracking``: ``tracking`` minus the activity penalty of ``guarded``.
+- ``guarded_tracking_energy``: ``guarded_tracking`` with region B's cos θ replaced by the
+  swing's energy term ε = max(-1, 1 - |e - 1|), e = ω̂²/(2 ω0²) + cos θ the pole's energy in
+  units of m g l (1 resting upright, -1 hanging; ω0 = √(g/l), the pendulum's small-swing
+  frequency): r_B = ¼ (1-γ)(ε - 3). At rest ε is the report's cos θ; in a swing it pays
+  every step's gain of energy at once, where the height pays it only at the swing's turning
+  point, and it pays least an excess that would carry the pole over the top. ε ∈ [-1, 1], so
+  r_B ∈ [-(1-γ), -(1-γ)/2] and the regions' order holds.
 
 With the penalties r lies κ (1-γ) lower at most than the region's range. With a ramp
 (``guard_penalty_ramp_s`` = R > 0) the penalty of step n of the task (counted over all its
@@ -67,9 +74,25 @@ class StepInputs(NamedTuple):
     x_ref_m: float
     v_star_applied_m_s: float = 0.0
     guarded: bool = False  # a safeguard set the applied command
+    omega0_rad_s: float = 0.0  # ω0 = √(g/l) of the rig's pendulum, for the energy term; 0: unknown
 
 
 PositionTerm = Callable[[float, "ControlConfig"], float]
+SwingTerm = Callable[[StepInputs], float]
+
+
+def report_swing(step: StepInputs) -> float:
+    """The report's region-B term: the pole's height cos θ."""
+    return math.cos(step.theta_rad)
+
+
+def energy_swing(step: StepInputs) -> float:
+    """ε = max(-1, 1 - |e - 1|), e = ω̂²/(2 ω0²) + cos θ: the swing's energy, in units of
+    m g l, short of or beyond that of resting upright (1)."""
+    if not step.omega0_rad_s > 0:
+        raise ValueError("the energy term needs the pendulum's ω0 = √(g/l) (StepInputs)")
+    energy = 0.5 * (step.omega_hat_rad_s / step.omega0_rad_s) ** 2 + math.cos(step.theta_rad)
+    return max(-1.0, 1.0 - abs(energy - 1.0))
 
 
 def report_position(error_m: float, config: ControlConfig) -> float:
@@ -84,15 +107,19 @@ def tracking_position(error_m: float, config: ControlConfig) -> float:
 
 
 def regions(
-    step: StepInputs, config: ControlConfig, position: PositionTerm = report_position
+    step: StepInputs,
+    config: ControlConfig,
+    position: PositionTerm = report_position,
+    swing: SwingTerm = report_swing,
 ) -> tuple[float, Region]:
-    """The report's regions C, B, A, region A with the position term ``position``."""
+    """The report's regions C, B, A, region A with the position term ``position`` and region B
+    with the swing term ``swing``."""
     scale = 1.0 - config.gamma
     v_star_m_s, theta_rad = step.v_star_m_s, step.theta_rad
     if abs(v_star_m_s) > config.v_max_m_s:
         return -scale * ((abs(v_star_m_s) - config.v_max_m_s) / config.v_max_m_s + 1), Region.C
     if abs(theta_rad) > config.theta_thresh_rad:
-        return 0.25 * scale * (math.cos(theta_rad) - 3), Region.B
+        return 0.25 * scale * (swing(step) - 3), Region.B
     omega_share = min(abs(step.omega_hat_rad_s) / config.omega_safe_plus_rad_s, 1.0)
     x_term = position(step.x_ref_m - step.x_m, config)
     return 0.25 * (3 * (1 - omega_share) + 3 * x_term - 2) * scale, Region.A
@@ -125,10 +152,12 @@ def guard_gap(step: StepInputs, config: ControlConfig) -> float:
 
 
 class RewardOption(NamedTuple):
-    """A named reward: region A's position term, and a safeguard penalty subtracted (or None)."""
+    """A named reward: region A's position term, a safeguard penalty subtracted (or None), and
+    region B's swing term."""
 
     position: PositionTerm
     penalty: Callable[[StepInputs, ControlConfig], float] | None
+    swing: SwingTerm = report_swing
 
 
 #: The rewards by name (``ControlConfig.reward``), each defined in the module's docstring.
@@ -138,6 +167,7 @@ REWARDS = {
     "guarded": RewardOption(report_position, guard_activity),
     "guard_gap": RewardOption(report_position, guard_gap),
     "guarded_tracking": RewardOption(tracking_position, guard_activity),
+    "guarded_tracking_energy": RewardOption(tracking_position, guard_activity, energy_swing),
 }
 
 
@@ -147,7 +177,7 @@ def step_reward(
     """r_{k+1} of the reward ``config.reward`` and the step's region (the report's), its
     safeguard penalty taken ``penalty_share`` times (κ's ramp, ``guard_penalty_ramp_s``)."""
     option = REWARDS[config.reward]
-    value, region = regions(step, config, option.position)
+    value, region = regions(step, config, option.position, option.swing)
     if option.penalty is not None:
         value -= penalty_share * option.penalty(step, config)
     return value, region

@@ -164,6 +164,7 @@ class SwingUp(base.Task):
             self.x_ref_m,
             self.v_star_applied_m_s,
             self.active_safeguard != Safeguard.NONE,
+            physics.swing_frequency_rad_s(),
         )
         self.last_reward, self.region = step_reward(step, c, self.penalty_share)
         self.steps_run += 1
