@@ -6,11 +6,11 @@ change (twin.reward.REWARDS, each written with its equation in twin.reward's doc
 
 Two figures. The map (``--out``): the reward ``--reward`` and its gradient over θ and ω̂ for a
 feasible command (regions B and A), the cart at x_ref − x = ``--x-error-m`` (0: at x_ref) and
-no safeguard acting. At x_ref every option's map is the report's: ``tracking`` differs in
-region A only beside x_ref, the penalties only in a step a safeguard set. The shaded band
-|ω̂| ≥ ω_safe+ is where the angular-speed safeguard takes over; the hatched area is region A,
-where the reward asks for small |ω̂| near the top. The energy term of
-``guarded_tracking_energy`` in region B takes its ω0 = √(g/l) from ``--model``.
+no safeguard acting. At x_ref the map is the report's but for the energy term: ``tracking``
+differs in region A only beside x_ref, the penalties only in a step a safeguard set;
+``guarded_tracking_energy`` differs in region B wherever ω̂ ≠ 0, its ω0 = √(g/l) that of
+``--model``. The shaded band |ω̂| ≥ ω_safe+ is where the angular-speed safeguard takes over;
+the hatched area is region A, where the reward asks for small |ω̂| near the top.
 
 Beside it, ``<out>_options.png``: (a) region A's reward against x_ref − x at θ = 0, ω̂ = 0,
 v* = 0, one line per position term (report's, tracking's); (b) what the safeguard penalties
