@@ -12,6 +12,11 @@ x_ref is the trial's own series (``Trial.x_ref_m``: a constant, or a schedule's 
 - ``peak_abs_x_m``: the largest |x| of the trial; ``hard_limit_hits``: 1 if the trial ended at
   |x| > x_max, else 0.
 - ``region_share``: the share of steps rewarded in each region C, B, A.
+- ``region_a_time_s``: the first instant at which the pole is within θ_thresh (the report's
+  π/4, region A's band) of upright, where the swing-up's pumping ends and its catch begins
+  (None if it never got there); ``half_swings_to_region_a``: the pole's swings until then,
+  the reversals of its direction of travel plus one for the swing that reaches the band
+  (None likewise). The swing-up time less ``region_a_time_s`` is the catch's.
 - ``x_ref_steps``: per step of x_ref during the trial (a change of its value, at t_s), over
   the stretch until the next step or the trial's end: ``from_m``, ``to_m``;
   ``settling_time_s``, the time after the step from which |x − x_ref| ≤ 1 cm to the
@@ -24,10 +29,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from twin.config import ControlConfig
 from twin.reward import Region
 from twin.safeguard import Safeguard, count_activations
 from twin.trial import UPRIGHT_RAD, Trial, swing_up_time_s
 
+#: Region A's band about upright, θ_thresh of the report's Tab. symbollist [rad].
+REGION_A_RAD = ControlConfig().theta_thresh_rad
 #: The band around x_ref that the time to x_ref is measured to [m].
 X_REF_BAND_M = 0.01
 #: The band around a step's new x_ref that its settling time is measured to [m].
@@ -61,6 +69,7 @@ def trial_metrics(trial: Trial) -> dict:
             for r in Region
         },
         "x_ref_steps": x_ref_steps(trial),
+        **pumping(trial),
     }
     if swing_up_s is None:
         return metrics
@@ -75,6 +84,18 @@ def trial_metrics(trial: Trial) -> dict:
     if settle < len(trial.t_s):
         metrics["time_to_x_ref_s"] = float(trial.t_s[settle])
     return metrics
+
+
+def pumping(trial: Trial) -> dict:
+    """``region_a_time_s`` and ``half_swings_to_region_a`` of ``trial`` (defined above)."""
+    in_a = np.flatnonzero(np.abs(trial.theta_rad) <= REGION_A_RAD)
+    if not len(in_a):
+        return {"region_a_time_s": None, "half_swings_to_region_a": None}
+    # The angle from hanging, which does not wrap before the pole reaches the band.
+    from_hanging_rad = np.remainder(trial.theta_rad[: in_a[0] + 1], 2 * np.pi) - np.pi
+    travel = np.sign(np.diff(from_hanging_rad))
+    reversals = int(np.count_nonzero(np.diff(travel[travel != 0])))
+    return {"region_a_time_s": float(trial.t_s[in_a[0]]), "half_swings_to_region_a": reversals + 1}
 
 
 def x_ref_steps(trial: Trial) -> list[dict]:

@@ -15,15 +15,17 @@ one panel per rod, like the report's Fig. convergence), and prints a table of su
 Besides the trainer's own final trial, the study reruns each finished agent's final actor
 (``actor.safetensors``) from hanging rest twice, with the run's ControlConfig and
 ``--eval-seconds``: once with the safeguards and once without them (the hard limit stays;
-``eval.rollout``), and keeps both trials' metrics (``eval.metrics``). The table adds, per
-model, the median safeguard activations (position / ω) in the final trial and the share of
-agents that used none, the median RMS x error over the upright stretch, how many agents'
-carts stayed within ±1 cm of x_ref from at most 4 s after their swing-up on and the median of
-that time, and how many agents held the pole without the safeguards: does a controller need
-them? To train without them, pass ``--train-arg=--control=safeguards=false``. A third rerun
-steps x_ref by 0.1 m (``X_REF_STEP``, 12 s into a 20 s trial, with the safeguards): the table
-counts the agents whose step settled to ±1 cm within 3 s with the pole kept up, and gives the
-median settling time of those whose step settled at all.
+``eval.rollout``), and keeps both trials' metrics (``eval.metrics``). The table adds, per model,
+the median time to region A (|θ| ≤ π/4) and the half-swings the pole took to get there (where
+the swing-up's pumping ends and its catch begins), the median safeguard activations (position /
+ω) in the final trial and the share of agents that used none, the median RMS x error over the
+upright stretch, how many agents' carts stayed within ±1 cm of x_ref from at most 4 s after
+their swing-up on and the median of that time, and how many agents held the pole without the
+safeguards: does a controller need them? To train without them, pass
+``--train-arg=--control=safeguards=false``. A third rerun steps x_ref by 0.1 m (``X_REF_STEP``,
+12 s into a 20 s trial, with the safeguards): the table counts the agents whose step settled to
+±1 cm within 3 s with the pole kept up, and gives the median settling time of those whose step
+settled at all.
 """
 
 from __future__ import annotations
@@ -168,7 +170,8 @@ def _median(values: list) -> float | None:
 
 def success_table(agents: list[dict]) -> list[dict]:
     """Per model: successes and the median swing-up of the trainer's final trials; from the
-    study's reruns of the final actors (``final_trials``) the median safeguard activations,
+    study's reruns of the final actors (``final_trials``) the median time to region A and
+    half-swings until then (the pumping, eval.metrics), the median safeguard activations,
     the share of agents that used none, the median RMS x error, the agents at x_ref within
     ``X_REF_REACHED_S`` of their swing-up and the median time from swing-up to x_ref, and the
     agents that held without the safeguards; from the x_ref step trials, the agents that
@@ -192,6 +195,10 @@ def success_table(agents: list[dict]) -> list[dict]:
                 "swung_up": sum(a["swing_up_time_s"] is not None for a in runs),
                 "held": len(held_times),
                 "median_swing_up_time_s": _median(held_times),
+                "median_region_a_time_s": _median([f["region_a_time_s"] for f in finals]),
+                "median_half_swings_to_region_a": _median(
+                    [f["half_swings_to_region_a"] for f in finals]
+                ),
                 "median_safeguard_activations": {k: _median(v) for k, v in activations.items()},
                 "share_without_safeguard_use": unguarded / len(runs),
                 "median_rms_x_error_m": _median([f["rms_x_error_m"] for f in finals]),
@@ -235,6 +242,8 @@ _COLUMNS = (
     ("swung up", lambda row: str(row["swung_up"])),
     ("held", lambda row: str(row["held"])),
     ("swing-up [s]", lambda row: _or_dash(row["median_swing_up_time_s"])),
+    ("to A [s]", lambda row: _or_dash(row["median_region_a_time_s"])),
+    ("half-swings", lambda row: _or_dash(row["median_half_swings_to_region_a"], digits=1)),
     (
         "guard x/ω",
         lambda row: "/".join(
@@ -349,7 +358,9 @@ def main(argv: list[str] | None = None) -> dict:
         write_text_atomically(args.out / "study.json", json.dumps(study, indent=1))
         plot_convergence(agents, args.out / "convergence.png")
     print(table_text(study["table"]))
-    print("medians over each model's agents; guard x/ω, RMS x, to x_ref: the final actor's trial;")
+    print("medians over each model's agents; to A, half-swings, guard x/ω, RMS x, to x_ref: the")
+    print("final actor's trial (to A: its first instant within π/4 of upright, where the catch")
+    print("begins; half-swings: the pole's swings until then);")
     reached, settled = f"{X_REF_REACHED_S:g} s", f"{X_REF_STEP_SETTLED_S:g} s"
     print(f"x_ref ≤{reached}: agents within ±1 cm of x_ref from at most {reached} after the")
     print(f"swing-up on; to x_ref: from the swing-up; step ≤{settled}: agents whose 0.1 m x_ref")

@@ -96,3 +96,18 @@ def test_x_ref_steps_settling_overshoot_and_pole():
     upright = t <= 15.0
     assert m["rms_x_error_m"] == pytest.approx(np.sqrt(np.mean((x - x_ref)[upright] ** 2)))
     assert trial_metrics(make_trial(theta, x))["x_ref_steps"] == []
+
+
+def test_the_pumping_ends_at_region_a_after_counted_half_swings():
+    """From rest, four half-swings of growing amplitude about hanging (through θ = ±π, where
+    the wrapped angle jumps) until the fourth reaches within π/4 of upright."""
+    t = np.arange(251) * DT_S  # 5 s
+    knots_s = [0.0, 0.2, 0.7, 1.2, 1.7, 2.2, 2.7, 3.2, 3.7, 5.0]
+    from_hanging = [0.0, 0.0, 0.5, 0.0, -1.0, 0.0, 1.5, 0.0, -np.pi, -np.pi]
+    theta = np.remainder(np.pi + np.interp(t, knots_s, from_hanging) + np.pi, 2 * np.pi) - np.pi
+    m = trial_metrics(make_trial(theta, np.zeros(len(t))))
+    entered_s = 3.2 + 0.5 * (3 * np.pi / 4) / np.pi  # 3.575 s, on the 20 ms grid: 3.58 s
+    assert m["region_a_time_s"] == pytest.approx(np.ceil(entered_s / DT_S) * DT_S)
+    assert m["half_swings_to_region_a"] == 4
+    still = trial_metrics(make_trial(np.full(100, np.pi), np.zeros(100)))
+    assert still["region_a_time_s"] is still["half_swings_to_region_a"] is None
