@@ -50,8 +50,9 @@ def train_command(config: dict) -> str:
     words += ["--seed", str(config["train"]["seed"])]
     train_defaults = dataclasses.asdict(TrainConfig()) | recipes.NAMED[recipe]["train"]
     for field, option in _OPTIONS.items():
-        if field not in ("model", "seed") and config["train"][field] != train_defaults[field]:
-            words += [option, str(config["train"][field])]
+        value = config["train"].get(field, train_defaults[field])  # older runs lack new fields
+        if field not in ("model", "seed") and value != train_defaults[field]:
+            words += [option, str(value)]
     agent_defaults = json.loads(DDPGConfig().to_json()) | recipes.NAMED[recipe]["agent"]
     for field, value in sorted(config["agent"].items()):
         if field not in recipes.AGENT_SET_BY and value != agent_defaults[field]:

@@ -152,6 +152,36 @@ def test_same_seed_same_run():
     assert not np.array_equal(trajectory(7), trajectory(8))
 
 
+def test_restarts_anywhere_draw_seeded_states_of_every_angle_and_energy_to_upright():
+    def starts(seed, share):
+        env = twin.make_env("short_rod", seed=seed, anywhere_share=share)
+        return np.array([env.reset().observation["true_state"] for _ in range(200)])
+
+    everywhere = starts(4, 1.0)
+    np.testing.assert_array_equal(everywhere, starts(4, 1.0))
+    x, v, theta, omega = everywhere.T
+    omega_max = 2 * math.sqrt(9.81 / 0.135)  # 2 ω0: the bottom speed of the energy upright
+    assert np.abs(x).max() <= 0.1 and x.std() > 0.04 and (v == 0).all()
+    assert np.histogram(theta, bins=4, range=(-math.pi, math.pi))[0].min() >= 30
+    assert np.abs(omega).max() <= omega_max and np.abs(omega).max() > 0.9 * omega_max
+    half = starts(4, 0.5)
+    hanging = (half[:, 0] == 0) & np.isclose(np.abs(half[:, 2]), math.pi) & (half[:, 3] == 0)
+    assert 70 <= hanging.sum() <= 130
+    never = starts(4, 0.0)
+    np.testing.assert_array_equal(never, starts(5, 0.0))  # no draws: hanging rest always
+    assert (never[:, 0] == 0).all() and (never[:, 3] == 0).all()
+
+
+def test_a_restart_anywhere_starts_the_estimators_at_rest_and_they_catch_up():
+    env = twin.make_env("long_rod", seed=1, anywhere_share=1.0)
+    first = env.reset()
+    omega = first.observation["true_state"][3]
+    assert first.observation["estimates"][1] == 0.0 and abs(omega) > 1.0
+    steps = run(env, np.zeros(10))
+    omega_true = steps[-1].observation["true_state"][3]
+    assert steps[-1].observation["estimates"][1] == pytest.approx(omega_true, abs=0.1 * abs(omega))
+
+
 @pytest.mark.parametrize("bad", [float("nan"), float("inf")])
 def test_non_finite_action_is_a_clear_error(bad):
     env = twin.make_env()
@@ -165,5 +195,7 @@ def test_bad_arguments_are_clear_errors():
         twin.make_env("pendulum")
     with pytest.raises(ValueError, match="x_ref_m must lie within"):
         twin.make_env(x_ref_m=0.3)
+    with pytest.raises(ValueError, match=r"anywhere_share must lie in \[0, 1\], got 1.5"):
+        twin.make_env(anywhere_share=1.5)
     with pytest.raises(ValueError, match="x_safe_m must be below x_max_m"):
         twin.ControlConfig(x_safe_m=0.25)

@@ -53,7 +53,10 @@ def test_a_run_of_a_named_recipe_is_named_by_it_and_parses_back():
 def test_command_parses_back_to_the_same_config():
     train_config = train.TrainConfig(model="short_rod", seed=2, minutes=12.5)
     train_config = dataclasses.replace(
-        train_config, bring_down_after_upright_s=0.0, x_ref_practice_m=0.05
+        train_config,
+        bring_down_after_upright_s=0.0,
+        x_ref_practice_m=0.05,
+        restart_anywhere_share=0.25,
     )
     agent_config = DDPGConfig(seed=2, actor_output_bound=None, huber_critic_loss=True)
     words = shlex.split(train_command(config_json(train_config, agent_config)))
@@ -62,8 +65,14 @@ def test_command_parses_back_to_the_same_config():
     args = train.parse_args(parser, words[3:])
     assert args.config == "report" and args.recipe_agent == {}
     assert (args.model, args.seed, args.minutes, args.bring_down_after) == ("short_rod", 2, 12.5, 0)
-    assert args.x_ref_practice == 0.05
+    assert args.x_ref_practice == 0.05 and args.restart_anywhere == 0.25
     assert dict(args.agent) == {"actor_output_bound": None, "huber_critic_loss": True}
+
+
+def test_a_run_older_than_a_train_field_is_named_as_if_it_had_the_default():
+    config = config_json(train.TrainConfig(seed=4), DDPGConfig(seed=4))
+    del config["train"]["restart_anywhere_share"]
+    assert train_command(config) == "python -m twin.train --config report --model long_rod --seed 4"
 
 
 def test_the_control_frameworks_changes_are_in_the_command_and_parse_back():

@@ -186,6 +186,24 @@ def test_a_run_with_x_ref_practice_trains_at_its_steps_and_resumes_bit_identical
     assert_resumes_bit_identically(run_dir, tmp_path, "step-0000150")
 
 
+def test_a_run_restarting_anywhere_starts_there_and_resumes_bit_identically(tmp_path, monkeypatch):
+    """Half the restarts anywhere: the first state of each restart is in the replay memory."""
+    monkeypatch.setattr(trial, "UPRIGHT_RAD", 4.0)  # every pose upright: a bring-down each 1 s
+    run_dir = tmp_path / "run"
+    options = ["--restart-anywhere", "0.5", "--bring-down-after", "1", "--randomize", "default"]
+    train.main(["--model", "short_rod", "--seed", "5", "--out", str(run_dir), *SHORT, *options])
+    assert (
+        json.loads((run_dir / "config.json").read_text())["train"]["restart_anywhere_share"] == 0.5
+    )
+    last = run_dir / "checkpoints" / "step-0000300" / "agent.safetensors"
+    memory = DDPG.load_training_state(last).memory
+    o = memory.data[: memory.size, :8]
+    starts = o[(o[:, 1] == 0) & (o[:, 4] == 0)]  # v̂ = ω̂ = 0: the estimators just reset
+    hanging = (starts[:, 0] == 0) & np.isclose(starts[:, 2], -1, atol=1e-3)
+    assert len(starts) >= 5 and 0 < hanging.sum() < len(starts)
+    assert_resumes_bit_identically(run_dir, tmp_path, "step-0000150")
+
+
 def test_a_run_of_the_fast_tracking_recipe_with_kappas_ramp_resumes_bit_identically(tmp_path):
     """The task state of such a run holds x_ref practice, the integral I_k and κ's ramp's count
     of steps: a run resumed before the ramp ends (3 s into 4) takes the same penalties."""
@@ -362,6 +380,14 @@ def test_bad_arguments_are_clear_errors(tmp_path, capsys):
     error = capsys.readouterr().err
     assert "argument --agent: unknown DDPGConfig field 'learning_rate'; allowed: " in error
     assert "critic_lr_init" in error
+    for share, message in (("1.5", "restart_anywhere_share must lie in [0, 1], got 1.5"),):
+        with pytest.raises(SystemExit):
+            train.main(["--restart-anywhere", share, "--out", str(tmp_path / "z"), *SHORT])
+        assert message in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train.main(["--restart-anywhere", "0.5", "--link", "can", "--out", str(tmp_path / "z")])
+    assert "--restart-anywhere is the twin's alone" in capsys.readouterr().err
+    assert not (tmp_path / "z").exists()
     with pytest.raises(SystemExit) as exit_:
         train.main(["--resume", str(tmp_path)])
     assert exit_.value.code == 2

@@ -28,6 +28,7 @@ def make_env(
     time_limit_s: float = 20.0,
     x_ref_m: float | XRefSchedule | PracticeSteps = 0.0,
     randomize_initial_state: bool = False,
+    anywhere_share: float = 0.0,
     model_params: dict[str, float] | None = None,
     stated_rod_length_m: float | None = None,
 ) -> control.Environment:
@@ -35,7 +36,8 @@ def make_env(
 
     ``time_limit_s=float("inf")`` gives the continuing mode of training on the rig: the episode
     ends only at the hard shutdown |x| > x_max. ``x_ref_m`` is a constant, a schedule of
-    steps or random steps to train on (twin.x_ref). With the ``rod`` observation the task
+    steps or random steps to train on (twin.x_ref). ``anywhere_share`` of the episodes start
+    anywhere rather than hanging (twin.task). With the ``rod`` observation the task
     states ``stated_rod_length_m``, by default ``model``'s own: the length a user states for
     the weight's position, whatever ``model_params`` make of the rig.
     """
@@ -46,6 +48,7 @@ def make_env(
         config,
         x_ref_m=x_ref_m,
         randomize_initial_state=randomize_initial_state,
+        anywhere_share=anywhere_share,
         stated_rod_length_m=stated_rod_length_m,
         random=seed,
     )

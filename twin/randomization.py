@@ -23,8 +23,9 @@ from twin.x_ref import PracticeSteps
 
 
 class RandomizedTwin:
-    """The continuing twin of ``model`` (seeded with ``seed``, its task's x_ref ``x_ref_m``),
-    its rig drawn from ``box`` at every ``reset`` by a generator seeded with ``seed`` too."""
+    """The continuing twin of ``model`` (seeded with ``seed``, its task's x_ref ``x_ref_m`` and
+    share of restarts anywhere ``anywhere_share``), its rig drawn from ``box`` at every
+    ``reset`` by a generator seeded with ``seed`` too."""
 
     def __init__(
         self,
@@ -33,9 +34,10 @@ class RandomizedTwin:
         seed: int,
         control: ControlConfig,
         x_ref_m: float | PracticeSteps = 0.0,
+        anywhere_share: float = 0.0,
     ):
         self.model, self.box, self.seed, self.control = model, box, seed, control
-        self.x_ref_m = x_ref_m
+        self.x_ref_m, self.anywhere_share = x_ref_m, anywhere_share
         self.rng = np.random.default_rng(seed)
         #: The rigs drawn: ``step``, the twin's steps before it, and its box values.
         self.draws: list[dict] = []
@@ -59,7 +61,8 @@ class RandomizedTwin:
         return self._env.step(action)
 
     def reset(self):
-        """A rig drawn from the box, the twin put on it and reset to hanging rest."""
+        """A rig drawn from the box, the twin put on it and reset (to hanging rest, or
+        anywhere: ``anywhere_share``)."""
         values = boxes.draw(self.box, self.model, self.rng)
         self.draws.append({"step": self.steps, **values})
         self._put_on(values)
@@ -107,6 +110,7 @@ class RandomizedTwin:
             config=self.control,
             time_limit_s=float("inf"),
             x_ref_m=self.x_ref_m,
+            anywhere_share=self.anywhere_share,
             model_params=boxes.variant_params(self.model, values),
             stated_rod_length_m=values.get("rod_length_m"),
         )

@@ -32,6 +32,13 @@ Choices the report leaves open:
 - κ's ramp (``guard_penalty_ramp_s``) counts the task's control steps over all its episodes
   (``steps_run``, kept in checkpoints): in training, the twin's steps since the run began. An
   evaluation's own task counts its own steps.
+- Restarts anywhere (``anywhere_share`` > 0, a training aid the twin has and the rig has
+  not): that share of the task's episodes starts at a state drawn with the task's generator,
+  the cart at rest at x uniform within ±``ANYWHERE_X_M``, θ uniform over the
+  circle and ω uniform within ±2 ω0 (ω0 = √(g/l): the speed through the bottom of a swing
+  with the energy of resting upright), so that the agent meets every energy of a swing-up
+  from the start, not only those its own pumping reaches; the PLLs lock on at rest and catch
+  up within a few steps. The rest start from hanging rest.
 - Reaching |x| > x_max is the rig's hard shutdown: the episode ends as a truncation
   (discount 1), not a terminal state. A terminal value of 0 would exceed the value of hanging
   (region B, about -0.5 to -1), which would reward crashing into the limit.
@@ -57,6 +64,8 @@ from twin.safeguard import Safeguard, Safeguards
 from twin.sensors import Encoders
 from twin.x_ref import PracticeSteps, XRefSchedule
 
+#: How far from x = 0 a restart anywhere puts the cart [m].
+ANYWHERE_X_M = 0.1
 #: The centre and half-span of the two rod positions: the ``rod`` feature's scale [m].
 _ROD_CENTRE_M = (ROD_POSITIONS_M[0] + ROD_POSITIONS_M[1]) / 2
 _ROD_HALF_SPAN_M = (ROD_POSITIONS_M[1] - ROD_POSITIONS_M[0]) / 2
@@ -91,6 +100,7 @@ class SwingUp(base.Task):
         *,
         x_ref_m: float | XRefSchedule | PracticeSteps = 0.0,
         randomize_initial_state: bool = False,
+        anywhere_share: float = 0.0,
         stated_rod_length_m: float | None = None,
         random=None,
     ):
@@ -104,6 +114,8 @@ class SwingUp(base.Task):
                 )
         if config.observation == "rod" and stated_rod_length_m is None:
             raise ValueError("the rod observation needs the stated rod length")
+        if not 0 <= anywhere_share <= 1:
+            raise ValueError(f"anywhere_share must lie in [0, 1], got {anywhere_share}")
         super().__init__(random=random)
         self.config = config
         self.stated_rod_length_m = stated_rod_length_m
@@ -114,6 +126,7 @@ class SwingUp(base.Task):
         self.x_error_integral_m_s = 0.0  # I_k of the integral observation
         self.steps_run = 0  # control steps over all episodes, for κ's ramp
         self.randomize_initial_state = randomize_initial_state
+        self.anywhere_share = anywhere_share
         self.encoders = Encoders(config.x_resolution_m, config.theta_resolution_rad)
         self.v_pll = PLL(config.pll_f0_hz, config.pll_d, config.dt_s)
         self.omega_pll = PhaseDetectorPLL(config.pll_f0_hz, config.pll_d, config.dt_s)
@@ -124,12 +137,18 @@ class SwingUp(base.Task):
         return specs.Array(shape=(1,), dtype=np.float64, name="a")
 
     def initialize_episode(self, physics: RigPhysics) -> None:
-        """Hanging at rest at x = 0 (θ = π), or near it when randomised."""
-        x_m, theta_rad = 0.0, math.pi
-        if self.randomize_initial_state:
+        """Hanging at rest at x = 0 (θ = π), or near it when randomised; or, the share
+        ``anywhere_share`` of episodes, anywhere (module docstring)."""
+        x_m, theta_rad, omega_rad_s = 0.0, math.pi, 0.0
+        if self.anywhere_share and self.random.uniform() < self.anywhere_share:
+            x_m = self.random.uniform(-ANYWHERE_X_M, ANYWHERE_X_M)
+            theta_rad = self.random.uniform(-math.pi, math.pi)
+            omega_max_rad_s = 2 * physics.swing_frequency_rad_s()
+            omega_rad_s = self.random.uniform(-omega_max_rad_s, omega_max_rad_s)
+        elif self.randomize_initial_state:
             x_m = self.random.uniform(-0.05, 0.05)
             theta_rad += self.random.uniform(-0.1, 0.1)
-        physics.set_state(x_m, theta_rad)
+        physics.set_state(x_m, theta_rad, omega_rad_s=omega_rad_s)
         physics.set_speed_command(0.0)
         self.encoders.theta_offset_rad = physics.theta_encoder_offset_rad()
         self.safeguards.reset()

@@ -87,6 +87,7 @@ TRAIN_OPTIONS = {
     "randomize": "randomize",
     "x_ref_practice_m": "x_ref_practice",
     "x_ref_practice_hold_s": "x_ref_hold",
+    "restart_anywhere_share": "restart_anywhere",
     "init_from": "init_from",
     "mirror": "mirror",
 }
@@ -187,6 +188,15 @@ def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.Arg
         default=defaults.x_ref_practice_hold_s,
         metavar="S",
         help="seconds each practice x_ref holds",
+    )
+    parser.add_argument(
+        "--restart-anywhere",
+        type=number(float, at_least=0),
+        default=defaults.restart_anywhere_share,
+        metavar="SHARE",
+        help="the share (0 to 1) of the twin's restarts that put the pole at a random angle "
+        "and speed rather than hanging at rest, so that the agent meets every energy of a "
+        "swing-up early (twin.task); 0: hanging rest always, as the rig. Direct link only",
     )
     parser.add_argument(
         "--mirror",
@@ -314,6 +324,11 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
     )
     if args.link != "can":
         return config, agent, None
+    if config.restart_anywhere_share:
+        raise InputError(
+            "--restart-anywhere is the twin's alone: over --link can the DSP restarts the rig "
+            "from hanging rest, as a rig does"
+        )
     if control.observation != "report":
         raise InputError(
             f"--link can carries the report's observation only, not {control.observation!r}: "

@@ -68,6 +68,10 @@ class TrainConfig:
     #: as the report trains. The noise-free trials stay at x_ref = 0.
     x_ref_practice_m: float = 0.0
     x_ref_practice_hold_s: float = 5.0
+    #: The share of the twin's restarts (the start, bring-downs, hard-limit resets) that put
+    #: the pole anywhere, at a random angle and speed (twin.task), rather than hanging at
+    #: rest; 0: all from hanging rest, as the rig restarts. The trials stay at hanging rest.
+    restart_anywhere_share: float = 0.0
     #: The checkpoint the agent starts from (twin.actors.actor_or_run_file): a prior, as on
     #: the rig from what the twin learned; None starts afresh.
     init_from: str | None = None
@@ -92,6 +96,10 @@ class TrainConfig:
             raise ValueError(
                 f"x_ref_practice_m must be >= 0 (0 = off), got {self.x_ref_practice_m}"
             )
+        if not 0 <= self.restart_anywhere_share <= 1:
+            raise ValueError(
+                f"restart_anywhere_share must lie in [0, 1], got {self.restart_anywhere_share}"
+            )
         self.x_ref()  # PracticeSteps refuses a hold <= 0 (x_safe: twin.train, the task)
 
     def x_ref(self) -> float | PracticeSteps:
@@ -113,17 +121,19 @@ class Step:
 
 def training_env(config: TrainConfig, control: ControlConfig):
     """The twin a run trains on: continuing (no time limit), seeded with the run's seed, its
-    x_ref the run's (``TrainConfig.x_ref``); with ``config.randomize`` a ``RandomizedTwin``,
-    its rig drawn from that box at every reset."""
+    x_ref and its restarts anywhere the run's (``TrainConfig``); with ``config.randomize`` a
+    ``RandomizedTwin``, its rig drawn from that box at every reset."""
+    anywhere = config.restart_anywhere_share
     if config.randomize:
         box = boxes.box(config.randomize)
-        return RandomizedTwin(config.model, box, config.seed, control, config.x_ref())
+        return RandomizedTwin(config.model, box, config.seed, control, config.x_ref(), anywhere)
     return twin.make_env(
         config.model,
         seed=config.seed,
         config=control,
         time_limit_s=float("inf"),
         x_ref_m=config.x_ref(),
+        anywhere_share=anywhere,
     )
 
 
