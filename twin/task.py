@@ -6,7 +6,8 @@ v*_k = a_k v_max (any real value is accepted); the safeguards turn it into the a
 and the PLLs update v̂, ω̂. The reward r_{k+1} is the report's, evaluated as printed on the
 agent's command v*_k and the measurements of step k (those the action was chosen on); the
 reward options of ``ControlConfig.reward`` (twin.reward) also see what the safeguards made of
-v*_k.
+v*_k, and the energy option the pendulum's ω0 = √(g/l) of the twin's rig (a randomised rig's
+own: on a rig, that of the rod length the user states).
 
 Choices the report leaves open:
 - v*_{k-1} in the observation is the *applied* command of the previous step (after safeguards
