@@ -167,15 +167,21 @@ def test_servo_holds_the_cart_against_a_spinning_pole(name):
     assert excursion < HELD_EXCURSION_M
 
 
+def free_swing_rad(model, start_rad: float, steps: int) -> np.ndarray:
+    """The pole's signed angle from hanging over ``steps`` physics steps of a free swing let go
+    ``start_rad`` from hanging, the servo holding v* = 0."""
+    data = mujoco.MjData(model)
+    data.qpos[1] = math.pi - start_rad
+    deviation = []
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+        deviation.append(math.remainder(data.qpos[1] - math.pi, 2 * math.pi))
+    return np.array(deviation)
+
+
 def free_swing_decay_per_period(model, periods=10):
     """Mean relative loss of amplitude per period of a free swing from 90°, servo at v* = 0."""
-    data = mujoco.MjData(model)
-    data.qpos[1] = math.pi / 2
-    deviation = []
-    for _ in range(20000):
-        mujoco.mj_step(model, data)
-        deviation.append(abs(math.remainder(data.qpos[1] - math.pi, 2 * math.pi)))
-    d = np.array(deviation)
+    d = np.abs(free_swing_rad(model, math.pi / 2, 20000))
     peaks = d[1:-1][(d[1:-1] >= d[:-2]) & (d[1:-1] > d[2:])][::2]
     return 1 - np.mean(peaks[1 : periods + 1] / peaks[:periods])
 
@@ -196,12 +202,7 @@ def test_the_swing_frequency_is_the_twins_small_swing_frequency(name, length_m):
     omega0_rad_s = make_physics(name).swing_frequency_rad_s()
     assert omega0_rad_s == pytest.approx(math.sqrt(9.81 / length_m))
     model = models.variant(name, hinge_damping_nms=0.0, hinge_friction_nm=0.0)
-    data = mujoco.MjData(model)
-    data.qpos[1] = math.pi - 0.05
-    deviation = []
-    for _ in range(5000):
-        mujoco.mj_step(model, data)
-        deviation.append(math.remainder(data.qpos[1] - math.pi, 2 * math.pi))
+    deviation = free_swing_rad(model, 0.05, 5000)
     crossings = np.flatnonzero(np.diff(np.sign(deviation)) > 0) * model.opt.timestep
     period_s = np.mean(np.diff(crossings))
     assert 2 * math.pi / period_s == pytest.approx(omega0_rad_s, rel=0.005)
