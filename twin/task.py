@@ -67,6 +67,14 @@ from twin.x_ref import PracticeSteps, XRefSchedule
 
 #: How far from x = 0 a restart anywhere puts the cart [m].
 ANYWHERE_X_M = 0.1
+
+
+def check_anywhere_share(name: str, share: float) -> None:
+    """ValueError naming ``name`` unless ``share``, a share of restarts anywhere, is in [0, 1]."""
+    if not 0 <= share <= 1:
+        raise ValueError(f"{name} must lie in [0, 1], got {share}")
+
+
 #: The centre and half-span of the two rod positions: the ``rod`` feature's scale [m].
 _ROD_CENTRE_M = (ROD_POSITIONS_M[0] + ROD_POSITIONS_M[1]) / 2
 _ROD_HALF_SPAN_M = (ROD_POSITIONS_M[1] - ROD_POSITIONS_M[0]) / 2
@@ -115,8 +123,7 @@ class SwingUp(base.Task):
                 )
         if config.observation == "rod" and stated_rod_length_m is None:
             raise ValueError("the rod observation needs the stated rod length")
-        if not 0 <= anywhere_share <= 1:
-            raise ValueError(f"anywhere_share must lie in [0, 1], got {anywhere_share}")
+        check_anywhere_share("anywhere_share", anywhere_share)
         super().__init__(random=random)
         self.config = config
         self.stated_rod_length_m = stated_rod_length_m

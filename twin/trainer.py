@@ -37,6 +37,7 @@ from twin.config import ControlConfig
 from twin.files import write_text_atomically, written_atomically
 from twin.randomization import RandomizedTwin
 from twin.snapshot import get_env_state, load_state, save_state, set_env_state
+from twin.task import check_anywhere_share
 from twin.trial import PlantRestarts, run_trial, swing_up_time_s
 from twin.x_ref import PracticeSteps
 
@@ -96,10 +97,7 @@ class TrainConfig:
             raise ValueError(
                 f"x_ref_practice_m must be >= 0 (0 = off), got {self.x_ref_practice_m}"
             )
-        if not 0 <= self.restart_anywhere_share <= 1:
-            raise ValueError(
-                f"restart_anywhere_share must lie in [0, 1], got {self.restart_anywhere_share}"
-            )
+        check_anywhere_share("restart_anywhere_share", self.restart_anywhere_share)
         self.x_ref()  # PracticeSteps refuses a hold <= 0 (x_safe: twin.train, the task)
 
     def x_ref(self) -> float | PracticeSteps:
