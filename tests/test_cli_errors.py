@@ -330,6 +330,11 @@ EVALUATION_CASES = [
         "argument --reward: invalid choice: 'best'",
     ),
     ("eval.reward_map", ["--x-error-m", "nan"], "argument --x-error-m: must be a float"),
+    (
+        "eval.reward_map",
+        ["--model", "middle_rod", "--out", "{tmp}/map.png"],
+        "unknown model 'middle_rod'",
+    ),
     ("eval.bench", ["env", "--steps", "0"], "argument --steps: must be an int > 0"),
     ("eval.bench", ["train", "--model", "middle_rod"], "train: error: unknown model 'middle_rod'"),
     ("eval.bench", ["recording", "--minutes", "0.00001"], "hold no control step"),
