@@ -335,6 +335,8 @@ EVALUATION_CASES = [
         ["--model", "middle_rod", "--out", "{tmp}/map.png"],
         "unknown model 'middle_rod'",
     ),
+    ("eval.optimal", ["--model", "middle_rod", "--no-progress"], "unknown model 'middle_rod'"),
+    ("eval.optimal", ["--limits", "none"], "argument --limits: invalid choice: 'none'"),
     ("eval.bench", ["env", "--steps", "0"], "argument --steps: must be an int > 0"),
     ("eval.bench", ["train", "--model", "middle_rod"], "train: error: unknown model 'middle_rod'"),
     ("eval.bench", ["recording", "--minutes", "0.00001"], "hold no control step"),
