@@ -15,16 +15,18 @@ move) after N steps, within the limits of ``--limits``:
   estimate ω̂ (twin.safeguard). Issue 13 asks for swing-ups without a safeguard acting; this is
   the fastest of them.
 
-The least feasible N is found by bisection, each N solved by SLSQP (scipy) from the best
-solution so far, resampled to N steps (the first from the energy+LQR reference's commands,
-eval.reference). Gradients chain each control step's map of the state z = (x, θ, v, ω, the
-servo's activation), linearised by finite differences on MuJoCo. SLSQP is a local method, so
-T* is the least N it finds feasible: an upper bound of the true optimum.
+The least feasible N is searched one step shorter at a time, each N solved by SLSQP (scipy)
+from the shortest solution so far compressed to N steps, the first from the energy+LQR
+reference's commands (eval.reference): a continuation, since a jump to a much shorter N starts
+SLSQP too far from any solution. Gradients chain each control step's map of the state
+z = (x, θ, v, ω, the servo's activation), linearised by finite differences on MuJoCo. SLSQP is
+a local method, so T* is the least N it finds feasible: an upper bound of the true optimum.
 
 The solution is then replayed through the whole twin (encoders, PLLs, safeguards), the
 reference's LQR catching the pole after the N steps, and judged by the study's metrics
-(eval.metrics): the swing-up time on that trial, whether a safeguard acted. Printed, and written
-to ``optimal.json`` (commands, trajectory, metrics) and ``optimal.png`` in ``--out``.
+(eval.metrics): the swing-up time on that trial, whether a safeguard acted. Printed, and
+written into ``--out``: ``optimal.json`` (T*, the commands, the replay's metrics) and the
+replay as eval.rollout writes a trial (``metrics.json``, ``timeseries.png``, ``rollout.rrd``).
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from scipy import optimize
 from tqdm import tqdm
 
 import twin
-from eval.metrics import pumping, trial_metrics
+from eval.metrics import REGION_A_RAD, pumping, trial_metrics
 from eval.reference import REFERENCE_CONTROLLERS
 from eval.rollout import write_rollout
 from twin.cli import command_line, user_errors_reported
@@ -50,7 +52,7 @@ from twin.environment import make_physics
 from twin.files import timestamped_output, write_text_atomically
 from twin.physics import RigPhysics
 from twin.trainer import TrainConfig
-from twin.trial import Trial, run_trial
+from twin.trial import UPRIGHT_RAD, Trial, run_trial
 
 LIMITS = ("rail", "safeguards")
 #: How far ahead the position safeguard predicts the cart, in control steps (twin/safeguard.py).
@@ -68,6 +70,8 @@ REFERENCE = "energy_lqr"
 STATE_SIZE = 5
 #: SLSQP's iterations for one N: a feasible start (the resampled shorter solution) needs tens.
 MAX_ITERATIONS = 200
+#: The search stops when this many lengths in a row below the shortest found fail.
+MISSES = 3
 _FD_STEP = 1e-6
 
 
@@ -277,9 +281,10 @@ def time_optimal(
     config: ControlConfig = ControlConfig(),
     progress: bool = True,
 ) -> Optimum:
-    """The least N at which ``Shooting`` finds a swing-up, by bisection between the reference
-    controller's swing-up (a few steps after its swing-up time, from its commands) and half of
-    it, assumed too short; ValueError if not even the first is found."""
+    """The least N at which ``Shooting`` finds a swing-up: from the reference controller's
+    (its commands, a few steps past its swing-up time) one step shorter at a time, each from
+    the shortest found so far compressed in time, until ``MISSES`` lengths in a row fail;
+    ValueError if not even the first is found."""
     shooting = Shooting(make_physics(model), config, limits)
     trial = reference_trial(model, config)
     swing_up_s = trial_metrics(trial)["swing_up_time_s"]
@@ -289,24 +294,17 @@ def time_optimal(
     guess = np.clip(trial.a[1 : longest + 1], -1.0, 1.0)
     theta_end = shooting.trajectory(guess)[-1, 1]
     target_rad = 2 * math.pi * round(theta_end / (2 * math.pi))
-    u, found = shooting.solve(guess, target_rad)
+    best, found = shooting.solve(guess, target_rad)
     if not found:
         raise ValueError(f"no swing-up of {model} within the {limits} limits in {longest} steps")
-    best, shortest_infeasible = u, longest // 2
-    bar = tqdm(
-        total=math.ceil(math.log2(longest - shortest_infeasible)),
-        unit="solve",
-        disable=not progress,
-        desc=f"{model}, {limits}",
-    )
-    while len(best) - shortest_infeasible > 1:
-        n = (len(best) + shortest_infeasible) // 2
+    bar = tqdm(unit="solve", disable=not progress, desc=f"{model}, {limits}")
+    n = len(best)
+    while n > len(best) - MISSES and n > 1:
+        n -= 1
         start = np.interp(np.linspace(0, 1, n), np.linspace(0, 1, len(best)), best)
         u, found = shooting.solve(start, target_rad)
         if found:
             best = u
-        else:
-            shortest_infeasible = n
         bar.set_postfix_str(f"T* ≤ {len(best) * config.dt_s:.2f} s")
         bar.update()
     bar.close()
@@ -330,14 +328,20 @@ def replay(optimum: Optimum, config: ControlConfig = ControlConfig()) -> Trial:
 
 
 def optimum_metrics(optimum: Optimum, trial: Trial) -> dict:
-    """What the study's table says of the replay, and T* with the shooting trajectory's
-    extremes."""
+    """T*, and along the optimum itself the instants the study's metrics mark (the first within
+    π/4 of upright, region A; the first from which |θ| < 0.2 rad to T*, the swing-up time's
+    band) and its extremes; and the study's metrics of the replay."""
     z = optimum.z
+    t_s = np.arange(len(z)) * optimum.dt_s
+    theta_rad = np.remainder(z[:, 1] + np.pi, 2 * np.pi) - np.pi
+    outside_band = np.flatnonzero(np.abs(theta_rad) >= UPRIGHT_RAD)
     return {
         "model": optimum.model,
         "limits": optimum.limits,
         "optimal_time_s": optimum.time_s,
         "steps": len(optimum.u),
+        "region_a_time_s": float(t_s[np.argmax(np.abs(theta_rad) <= REGION_A_RAD)]),
+        "upright_band_time_s": float(t_s[outside_band[-1] + 1]),
         "peak_abs_x_m": float(np.max(np.abs(z[:, 0]))),
         "peak_abs_omega_rad_s": float(np.max(np.abs(z[:, 3]))),
         "replay": trial_metrics(trial) | pumping(trial),
@@ -374,9 +378,10 @@ def main(argv: list[str] | None = None) -> dict:
     acted = [name for name, entry in safeguards.items() if entry["activations"]]
     print(
         f"{out}: T* = {optimum.time_s:.2f} s to upright at rest ({args.limits} limits), "
-        f"{replayed['half_swings_to_region_a']} half-swings; replayed with the LQR catch: "
-        f"swing-up {replayed['swing_up_time_s']} s, {'held' if replayed['held'] else 'not held'}, "
-        f"safeguards acting: {', '.join(acted) or 'none'}"
+        f"within {UPRIGHT_RAD} rad of upright from {metrics['upright_band_time_s']:.2f} s; "
+        f"replayed with the LQR catch: swing-up {replayed['swing_up_time_s']} s, "
+        f"{'held' if replayed['held'] else 'not held'}, safeguards acting: "
+        f"{', '.join(acted) or 'none'}"
     )
     return metrics
 

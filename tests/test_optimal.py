@@ -1,12 +1,14 @@
 """The time-optimal swing-up (eval.optimal): its sensitivities, its limits as the twin's
 safeguards see them, its solver on a short problem, and the replay's hand-over to the LQR."""
 
+import json
 import math
 
 import numpy as np
 import pytest
 
 import twin
+from eval import optimal
 from eval.metrics import trial_metrics
 from eval.optimal import Optimum, Shooting, optimum_metrics, reference_trial, replay, time_optimal
 from twin.config import ControlConfig
@@ -72,19 +74,38 @@ def test_an_unreachable_goal_is_not_found():
     assert not found
 
 
+def reference_as_optimum(model: str = "long_rod") -> Optimum:
+    """The reference's own commands to a few steps past its swing-up, as an ``Optimum``."""
+    reference = reference_trial(model, CONFIG)
+    steps = round(trial_metrics(reference)["swing_up_time_s"] / CONFIG.dt_s) + 5
+    u = np.clip(reference.a[1 : steps + 1], -1.0, 1.0)
+    return Optimum(model, "safeguards", u, shooting().trajectory(u), CONFIG.dt_s)
+
+
 def test_replay_hands_over_to_the_lqr():
     """The reference's own commands replayed swing up as the reference does, and the LQR
     holds the pole after them."""
-    reference = reference_trial("long_rod", CONFIG)
-    swing_up_s = trial_metrics(reference)["swing_up_time_s"]
-    steps = round(swing_up_s / CONFIG.dt_s) + 5
-    u = np.clip(reference.a[1 : steps + 1], -1.0, 1.0)
-    z = shooting().trajectory(u)
-    optimum = Optimum("long_rod", "safeguards", u, z, CONFIG.dt_s)
+    optimum = reference_as_optimum()
+    swing_up_s = trial_metrics(reference_trial("long_rod", CONFIG))["swing_up_time_s"]
     metrics = optimum_metrics(optimum, replay(optimum))
     assert metrics["replay"]["held"]
     assert metrics["replay"]["swing_up_time_s"] == pytest.approx(swing_up_s, abs=0.021)
-    assert metrics["optimal_time_s"] == pytest.approx(steps * CONFIG.dt_s)
+    assert metrics["optimal_time_s"] == pytest.approx(len(optimum.u) * CONFIG.dt_s)
+    assert metrics["region_a_time_s"] < metrics["upright_band_time_s"] < metrics["optimal_time_s"]
+
+
+def test_writes_what_it_found(tmp_path, monkeypatch, capsys):
+    """The command line's outputs, the search replaced by the reference's commands."""
+    optimum = reference_as_optimum()
+    monkeypatch.setattr(optimal, "time_optimal", lambda *args, **kwargs: optimum)
+    optimal.main(["--out", str(tmp_path), "--no-progress"])
+    document = json.loads((tmp_path / "optimal.json").read_text())
+    assert document["optimal_time_s"] == pytest.approx(optimum.time_s)
+    np.testing.assert_allclose(document["commands_m_s"], optimum.u * CONFIG.v_max_m_s)
+    assert document["replay"]["held"]
+    for name in ("metrics.json", "timeseries.png", "rollout.rrd"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert f"T* = {optimum.time_s:.2f} s" in capsys.readouterr().out
 
 
 @pytest.mark.slow
