@@ -46,7 +46,7 @@ import twin
 from eval.metrics import REGION_A_RAD, pumping, trial_metrics
 from eval.reference import REFERENCE_CONTROLLERS
 from eval.rollout import write_rollout
-from twin.cli import command_line, user_errors_reported
+from twin.cli import InputError, command_line, user_errors_reported
 from twin.config import ControlConfig
 from twin.environment import make_physics
 from twin.files import timestamped_output, write_text_atomically
@@ -65,8 +65,8 @@ OMEGA_MARGIN = 0.05
 TOLERANCE = 1e-3
 #: The reference controller whose commands start the search and whose LQR catches the pole.
 REFERENCE = "energy_lqr"
-#: The state of a control step's map: the cart's and pole's positions and speeds and the
-#: speed servo's activation (its position reference, an intvelocity actuator).
+#: The state of a control step's map, RigPhysics.dynamic_state: the cart's and pole's
+#: positions and speeds and the speed servo's position reference.
 STATE_SIZE = 5
 #: SLSQP's iterations for one N: a feasible start (the resampled shorter solution) needs tens.
 MAX_ITERATIONS = 200
@@ -82,6 +82,11 @@ class Shooting:
     def __init__(self, physics: RigPhysics, config: ControlConfig, limits: str):
         if limits not in LIMITS:
             raise ValueError(f"unknown limits {limits!r}; known: {', '.join(LIMITS)}")
+        if physics.servo_delayed():
+            raise InputError(
+                "eval.optimal takes models whose servo has no delay (servo_delay_s = 0): a "
+                "delayed command is state that its linearisation does not carry"
+            )
         self.physics, self.config, self.limits = physics, config, limits
         model = physics.model.ptr
         self.substeps = round(config.dt_s / model.opt.timestep)
@@ -98,35 +103,15 @@ class Shooting:
         mujoco.mj_getState(model, data, state, self.spec)
         return state
 
-    def _z(self) -> np.ndarray:
-        p = self.physics
-        data = p.data.ptr
-        return np.array(
-            [
-                data.qpos[p._x_adr],
-                data.qpos[p._theta_adr],
-                data.qvel[p._v_adr],
-                data.qvel[p._omega_adr],
-                data.act[p._servo_act_adr],
-            ]
-        )
-
-    def _set_z(self, z: np.ndarray) -> None:
-        p = self.physics
-        data = p.data.ptr
-        data.qpos[p._x_adr], data.qpos[p._theta_adr] = z[0], z[1]
-        data.qvel[p._v_adr], data.qvel[p._omega_adr] = z[2], z[3]
-        data.act[p._servo_act_adr] = z[4]
-
     def _control_step(self, state: np.ndarray, u: float, z: np.ndarray | None = None):
         """z after one control step from ``state`` (with z replaced, if given) under u."""
         model, data = self.physics.model.ptr, self.physics.data.ptr
         mujoco.mj_setState(model, data, state, self.spec)
         if z is not None:
-            self._set_z(z)
+            self.physics.set_dynamic_state(z)
         self.physics.set_speed_command(u * self.config.v_max_m_s)
         mujoco.mj_step(model, data, self.substeps)
-        return self._z()
+        return self.physics.dynamic_state()
 
     def simulate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """z_0 … z_N under the commands u_0 … u_{N-1} (θ unwrapped, π at the start), and the
@@ -136,7 +121,7 @@ class Shooting:
         state = self.start
         model, data = self.physics.model.ptr, self.physics.data.ptr
         mujoco.mj_setState(model, data, state, self.spec)
-        zs[0] = self._z()
+        zs[0] = self.physics.dynamic_state()
         for k, u_k in enumerate(u):
             states[k] = state
             zs[k + 1] = self._control_step(state, u_k)

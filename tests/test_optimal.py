@@ -11,6 +11,7 @@ import twin
 from eval import optimal
 from eval.metrics import trial_metrics
 from eval.optimal import Optimum, Shooting, optimum_metrics, reference_trial, replay, time_optimal
+from twin.cli import InputError
 from twin.config import ControlConfig
 from twin.environment import make_physics
 from twin.safeguard import Safeguard
@@ -54,6 +55,11 @@ def test_rail_limits_bound_x_only():
     x = problem.trajectory(u)[:, 0]
     assert len(margin) == 2 * len(x)
     np.testing.assert_allclose(margin[: len(x)], CONFIG.x_safe_m - x)
+
+
+def test_refuses_a_servo_with_a_delay():
+    with pytest.raises(InputError, match="servo_delay_s"):
+        Shooting(make_physics("long_rod", servo_delay_s=0.01), CONFIG, "rail")
 
 
 def test_solves_a_short_swing_to_rest():

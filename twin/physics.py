@@ -68,6 +68,31 @@ class RigPhysics(mujoco.Physics):
             samples = np.full((self._servo_history, 1), v_m_s)
             mj_initCtrlHistory(self.model.ptr, self.data.ptr, self._servo, None, samples)
 
+    def dynamic_state(self) -> np.ndarray:
+        """(x, θ, v, ω, the servo's position reference), θ not wrapped: what, with the speed
+        command, sets the next step, if the servo has no delay line (``servo_delayed``)."""
+        data = self.data
+        return np.array(
+            [
+                data.qpos[self._x_adr],
+                data.qpos[self._theta_adr],
+                data.qvel[self._v_adr],
+                data.qvel[self._omega_adr],
+                data.act[self._servo_act_adr],
+            ]
+        )
+
+    def set_dynamic_state(self, state: np.ndarray) -> None:
+        """Set what ``dynamic_state`` reads."""
+        data = self.data
+        data.qpos[self._x_adr], data.qpos[self._theta_adr] = state[0], state[1]
+        data.qvel[self._v_adr], data.qvel[self._omega_adr] = state[2], state[3]
+        data.act[self._servo_act_adr] = state[4]
+
+    def servo_delayed(self) -> bool:
+        """Whether the servo follows the command after a delay (the model's servo_delay_s)."""
+        return bool(self._servo_history)
+
     def set_speed_command(self, v_star_m_s: float) -> None:
         """The servo's speed reference v* [m/s]; the servo clips it at its ctrlrange (±v_max)."""
         self.data.ctrl[self._servo] = v_star_m_s
