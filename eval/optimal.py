@@ -269,19 +269,19 @@ def time_optimal(
     """The least N at which ``Shooting`` finds a swing-up: from the reference controller's
     (its commands, a few steps past its swing-up time) one step shorter at a time, each from
     the shortest found so far compressed in time, until ``MISSES`` lengths in a row fail;
-    ValueError if not even the first is found."""
+    InputError (the model's) if not even the first is found."""
     shooting = Shooting(make_physics(model), config, limits)
     trial = reference_trial(model, config)
     swing_up_s = trial_metrics(trial)["swing_up_time_s"]
     if swing_up_s is None:
-        raise ValueError(f"the reference controller does not swing {model} up")
+        raise InputError(f"the reference controller does not swing {model} up to start from")
     longest = round(swing_up_s / config.dt_s) + 5
     guess = np.clip(trial.a[1 : longest + 1], -1.0, 1.0)
     theta_end = shooting.trajectory(guess)[-1, 1]
     target_rad = 2 * math.pi * round(theta_end / (2 * math.pi))
     best, found = shooting.solve(guess, target_rad)
     if not found:
-        raise ValueError(f"no swing-up of {model} within the {limits} limits in {longest} steps")
+        raise InputError(f"no swing-up of {model} within the {limits} limits in {longest} steps")
     bar = tqdm(unit="solve", disable=not progress, desc=f"{model}, {limits}")
     n = len(best)
     while n > len(best) - MISSES and n > 1:
