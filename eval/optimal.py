@@ -51,12 +51,11 @@ from twin.config import ControlConfig
 from twin.environment import make_physics
 from twin.files import timestamped_output, write_text_atomically
 from twin.physics import RigPhysics
+from twin.safeguard import PREDICTION_STEPS
 from twin.trainer import TrainConfig
 from twin.trial import UPRIGHT_RAD, Trial, run_trial
 
 LIMITS = ("rail", "safeguards")
-#: How far ahead the position safeguard predicts the cart, in control steps (twin/safeguard.py).
-SAFEGUARD_HORIZON_STEPS = 3
 #: The share of ω_safe+ that |ω| is kept below with ``safeguards``: the PLL's ω̂ overshoots ω
 #: by a few per cent in the fastest part of a swing (the replay checks it).
 OMEGA_MARGIN = 0.05
@@ -93,7 +92,7 @@ class Shooting:
         self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
         physics.set_state(0.0, math.pi)
         self.start = self._state()
-        self._lead_m = SAFEGUARD_HORIZON_STEPS * config.dt_s * config.v_max_m_s
+        self._lead_m = PREDICTION_STEPS * config.dt_s * config.v_max_m_s
         self._trajectory: tuple[bytes, np.ndarray, np.ndarray] | None = None
         self._sensitivities: np.ndarray | None = None
 

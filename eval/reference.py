@@ -37,9 +37,7 @@ from scipy import linalg, signal
 from twin import models
 from twin.cli import InputError
 from twin.config import ControlConfig
-
-#: How far ahead the position safeguard predicts the cart, in control steps (twin/safeguard.py).
-_SAFEGUARD_HORIZON_STEPS = 3
+from twin.safeguard import PREDICTION_STEPS
 
 
 @dataclass(frozen=True)
@@ -233,7 +231,7 @@ class ReferenceController:
         """Limit v* so that x + 3 T_s v* stays within ±(x_safe - margin): the cart slows down
         exponentially (time constant 3 T_s) toward that boundary and never trips the safeguard.
         """
-        horizon_s = _SAFEGUARD_HORIZON_STEPS * self.config.dt_s
+        horizon_s = PREDICTION_STEPS * self.config.dt_s
         upper = (self.x_limit_m - x_m) / horizon_s
         lower = (-self.x_limit_m - x_m) / horizon_s
         return min(max(v_star_m_s, lower), upper)

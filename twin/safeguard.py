@@ -25,6 +25,10 @@ class Safeguard(enum.IntEnum):
     ANGULAR_SPEED = 2
 
 
+#: How far ahead the position safeguard predicts the cart, in control steps (the report's 3).
+PREDICTION_STEPS = 3
+
+
 class PositionSafeguard:
     """If |x + 3 T_s v*| >= x_safe, drive -sign(x) v_max until x ≈ 0 (|x| <= x_release).
 
@@ -46,7 +50,7 @@ class PositionSafeguard:
         c = self.config
         if not self.active:
             v_clipped = min(max(v_star_m_s, -c.v_max_m_s), c.v_max_m_s)
-            if abs(x_m + 3 * c.dt_s * v_clipped) >= c.x_safe_m:
+            if abs(x_m + PREDICTION_STEPS * c.dt_s * v_clipped) >= c.x_safe_m:
                 self.active = True
                 self.direction = -math.copysign(1.0, x_m)
         elif self.direction * x_m >= -c.x_release_m:
