@@ -51,6 +51,7 @@ from twin.config import ControlConfig
 from twin.environment import make_physics
 from twin.files import timestamped_output, write_text_atomically
 from twin.physics import RigPhysics
+from twin.replay import wrapped_difference
 from twin.safeguard import PREDICTION_STEPS
 from twin.trainer import TrainConfig
 from twin.trial import UPRIGHT_RAD, Trial, run_trial
@@ -317,7 +318,7 @@ def optimum_metrics(optimum: Optimum, trial: Trial) -> dict:
     band) and its extremes; and the study's metrics of the replay."""
     z = optimum.z
     t_s = np.arange(len(z)) * optimum.dt_s
-    theta_rad = np.remainder(z[:, 1] + np.pi, 2 * np.pi) - np.pi
+    theta_rad = wrapped_difference(z[:, 1], 0.0)
     outside_band = np.flatnonzero(np.abs(theta_rad) >= UPRIGHT_RAD)
     return {
         "model": optimum.model,
