@@ -204,6 +204,32 @@ def test_a_run_restarting_anywhere_starts_there_and_resumes_bit_identically(tmp_
     assert_resumes_bit_identically(run_dir, tmp_path, "step-0000150")
 
 
+def test_a_run_with_demonstrations_plays_them_after_restarts_and_resumes_bit_identically(
+    tmp_path, monkeypatch
+):
+    """The start and the bring-downs at 2, 4 and 6 s (every pose upright, a bring-down after
+    2 s) each play the 70-step demonstration: the checkpoint at step 150 falls inside the
+    second."""
+    monkeypatch.setattr(trial, "UPRIGHT_RAD", 4.0)
+    commands_m_s = [0.5 * (-1) ** (k // 12) for k in range(70)]
+    shown = tmp_path / "optimal.json"
+    shown.write_text(json.dumps({"model": "short_rod", "commands_m_s": commands_m_s}))
+    run_dir = tmp_path / "run"
+    options = ["--demonstrations", str(shown), "--demonstration-share", "1"]
+    options += ["--bring-down-after", "2", "--model", "short_rod", "--seed", "6"]
+    train.main(["--out", str(run_dir), *SHORT, *options])
+    (line,) = deterministic(run_dir)
+    assert line["demonstrations"] == line["bring_downs"] + 1 == 4
+    saved = json.loads((run_dir / "config.json").read_text())["train"]
+    assert saved["demonstrations"] == str(shown.resolve()) and saved["demonstration_share"] == 1
+    last = run_dir / "checkpoints" / "step-0000300" / "agent.safetensors"
+    memory = DDPG.load_training_state(last).memory
+    actions = memory.data[: memory.size, 8]
+    for start in (0, 100, 200):
+        np.testing.assert_allclose(actions[start : start + 70], np.array(commands_m_s) / 0.5)
+    assert_resumes_bit_identically(run_dir, tmp_path, "step-0000300")
+
+
 def test_a_run_of_the_fast_tracking_recipe_with_kappas_ramp_resumes_bit_identically(tmp_path):
     """The task state of such a run holds x_ref practice, the integral I_k and κ's ramp's count
     of steps: a run resumed before the ramp ends (3 s into 4) takes the same penalties."""
@@ -387,6 +413,17 @@ def test_bad_arguments_are_clear_errors(tmp_path, capsys):
     with pytest.raises(SystemExit):
         train.main(["--restart-anywhere", "0.5", "--link", "can", "--out", str(tmp_path / "z")])
     assert "--restart-anywhere is the twin's alone" in capsys.readouterr().err
+    shown = tmp_path / "optimal.json"
+    shown.write_text('{"model": "short_rod", "commands_m_s": [0.5]}')
+    for options, message in (
+        (["--demonstrations", str(tmp_path / "none.json")], "none.json: no such file"),
+        (["--demonstrations", str(shown)], "is of model 'short_rod', the run's is 'long_rod'"),
+        (["--demonstration-share", "1.5"], "demonstration_share must lie in [0, 1], got 1.5"),
+        (["--demonstrations", str(shown), "--link", "can", "--model", "short_rod"], "alone"),
+    ):
+        with pytest.raises(SystemExit) as exit_:
+            train.main([*options, "--out", str(tmp_path / "z"), *SHORT])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "z").exists()
     with pytest.raises(SystemExit) as exit_:
         train.main(["--resume", str(tmp_path)])

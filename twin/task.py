@@ -69,8 +69,9 @@ from twin.x_ref import PracticeSteps, XRefSchedule
 ANYWHERE_X_M = 0.1
 
 
-def check_anywhere_share(name: str, share: float) -> None:
-    """ValueError naming ``name`` unless ``share``, a share of restarts anywhere, is in [0, 1]."""
+def check_share(name: str, share: float) -> None:
+    """ValueError naming ``name`` unless ``share``, a share of restarts (anywhere, or with a
+    demonstration: twin.demonstration), is in [0, 1]."""
     if not 0 <= share <= 1:
         raise ValueError(f"{name} must lie in [0, 1], got {share}")
 
@@ -123,7 +124,7 @@ class SwingUp(base.Task):
                 )
         if config.observation == "rod" and stated_rod_length_m is None:
             raise ValueError("the rod observation needs the stated rod length")
-        check_anywhere_share("anywhere_share", anywhere_share)
+        check_share("anywhere_share", anywhere_share)
         super().__init__(random=random)
         self.config = config
         self.stated_rod_length_m = stated_rod_length_m

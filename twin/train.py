@@ -15,7 +15,9 @@ from an uncertainty box (``twin.boxes``) at every restart (domain randomisation)
 ACTOR_OR_RUN`` fine-tunes from a prior (``initial_agent``); ``--control FIELD=VALUE`` changes
 the control framework (``twin.ControlConfig``: a reward option of ``twin.reward.REWARDS``,
 ``safeguards=false``, a threshold). ``--config RECIPE`` takes the run's defaults from a named
-recipe or a recipe file (twin.recipes).
+recipe or a recipe file (twin.recipes). ``--demonstrations OPTIMAL_JSON`` plays eval.optimal's
+time-optimal swing-up in place of the agent after a share of the restarts from hanging rest,
+for the agent to learn from (twin.demonstration).
 
 Departure from the rig, on by default (``--bring-down-after 0`` turns it off): once the pole
 has been upright for 20 s, the twin is reset to hanging rest, as a teacher would bring the
@@ -50,6 +52,7 @@ from twin.cli import (
     user_errors_reported,
 )
 from twin.config import ControlConfig
+from twin.demonstration import read_commands
 from twin.files import timestamped_output
 from twin.recipes import AGENT_SET_BY, CONTROL_SET_BY
 from twin.trainer import (
@@ -90,6 +93,8 @@ TRAIN_OPTIONS = {
     "restart_anywhere_share": "restart_anywhere",
     "init_from": "init_from",
     "mirror": "mirror",
+    "demonstrations": "demonstrations",
+    "demonstration_share": "demonstration_share",
 }
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
 EPILOG = f"""exit status:
@@ -207,6 +212,22 @@ def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.Arg
         "both sides; the rig and the reward are symmetric so (agents/README.md)",
     )
     parser.add_argument(
+        "--demonstrations",
+        metavar="OPTIMAL_JSON",
+        help="learn from a demonstration: the time-optimal swing-up of the model "
+        "(optimal.json of python -m eval.optimal --model MODEL) played open loop in place of "
+        "the agent's actions after a share of the restarts from hanging rest, its transitions "
+        "stored as the agent's (twin.demonstration). Direct link only",
+    )
+    parser.add_argument(
+        "--demonstration-share",
+        type=number(float, at_least=0),
+        default=defaults.demonstration_share,
+        metavar="SHARE",
+        help="the share (0 to 1) of the restarts from hanging rest (the start, bring-downs, "
+        "hard-limit resets) that play --demonstrations",
+    )
+    parser.add_argument(
         "--init-from",
         metavar="ACTOR_OR_RUN",
         help="fine-tune: start from a shipped policy (long_rod, short_rod: its actor and the "
@@ -300,6 +321,10 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
     options = {name: getattr(args, dest) for name, dest in TRAIN_OPTIONS.items()}
     config = TrainConfig(**options | {"model": str(args.model), "init_from": None})
     twin.models.load(config.model)
+    if config.demonstrations is not None:  # checked now; the run reads it where it starts
+        shown = Path(config.demonstrations).resolve()
+        config = dataclasses.replace(config, demonstrations=str(shown))
+        read_commands(shown, config.model, control.v_max_m_s)
     if config.x_ref_practice_m > control.x_safe_m:
         raise InputError(
             f"--x-ref-practice {config.x_ref_practice_m:g} m is beyond x_safe = "
@@ -328,6 +353,11 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
         raise InputError(
             "--restart-anywhere is the twin's alone: over --link can the DSP restarts the rig "
             "from hanging rest, as a rig does"
+        )
+    if config.demonstrations is not None:
+        raise InputError(
+            "--demonstrations is the twin's alone: over --link can the DSP acts on the "
+            "learner's actors, not on a list of commands"
         )
     if control.observation != "report":
         raise InputError(

@@ -34,15 +34,20 @@ from agents.ddpg import DDPG
 from twin import boxes, training_log
 from twin.cli import InputError, RunStopped
 from twin.config import ControlConfig
+from twin.demonstration import Demonstrations, read_commands
 from twin.files import write_text_atomically, written_atomically
 from twin.randomization import RandomizedTwin
 from twin.snapshot import get_env_state, load_state, save_state, set_env_state
-from twin.task import check_anywhere_share
+from twin.task import check_share
 from twin.trial import PlantRestarts, run_trial, swing_up_time_s
 from twin.x_ref import PracticeSteps
 
 if typing.TYPE_CHECKING:
     import rerun.blueprint as rrb
+
+
+#: The demonstrations' draws: a stream of the run's seed of their own (numpy's spawn key).
+DEMONSTRATION_STREAM = 1
 
 
 def steps_in(minutes: float, dt_s: float) -> int:
@@ -80,6 +85,11 @@ class TrainConfig:
     #: (DDPGConfig.mirror_signs, set to the observation's, ControlConfig.mirror_signs); False:
     #: as stored (the report).
     mirror: bool = False
+    #: A demonstration (twin.demonstration): eval.optimal's optimal.json of the model, its
+    #: swing-up played in place of the agent's actions at the share ``demonstration_share``
+    #: of the restarts from hanging rest; None: the agent acts throughout, as the report.
+    demonstrations: str | None = None
+    demonstration_share: float = 0.5
 
     def steps(self, dt_s: float) -> int:
         """The run's training steps at the control period ``dt_s`` (ControlConfig.dt_s)."""
@@ -97,7 +107,8 @@ class TrainConfig:
             raise ValueError(
                 f"x_ref_practice_m must be >= 0 (0 = off), got {self.x_ref_practice_m}"
             )
-        check_anywhere_share("restart_anywhere_share", self.restart_anywhere_share)
+        check_share("restart_anywhere_share", self.restart_anywhere_share)
+        check_share("demonstration_share", self.demonstration_share)
         self.x_ref()  # PracticeSteps refuses a hold <= 0 (x_safe: twin.train, the task)
 
     def x_ref(self) -> float | PracticeSteps:
@@ -199,35 +210,63 @@ class StepSource(abc.ABC):
         return ()
 
 
+def demonstrations(config: TrainConfig, control: ControlConfig) -> Demonstrations | None:
+    """The run's demonstrations (``TrainConfig.demonstrations``), their draws seeded by the
+    run's seed apart from its other streams; None without. InputError for a bad file."""
+    if config.demonstrations is None:
+        return None
+    actions = read_commands(config.demonstrations, config.model, control.v_max_m_s)
+    seed = np.random.SeedSequence(config.seed, spawn_key=(DEMONSTRATION_STREAM,))
+    return Demonstrations(actions, config.demonstration_share, seed)
+
+
 class DirectSource(StepSource):
     """The agent and the twin in one loop: the twin restarts from hanging rest at the hard
-    limit and at the bring-down (on a rig drawn anew, with ``TrainConfig.randomize``)."""
+    limit and at the bring-down (on a rig drawn anew, with ``TrainConfig.randomize``); after a
+    share of those restarts a demonstration acts first (``TrainConfig.demonstrations``)."""
 
     def __init__(self, config: TrainConfig, agent: DDPG, control: ControlConfig):
         super().__init__(config, agent, control)
         self.env = training_env(config, control)
-        self.observation = self.env.reset().observation
+        self.demonstrations = demonstrations(config, control)
+        self.observation = self._restart()
         self.counters: dict[str, int] = {}
         self.restarts = PlantRestarts(
             config.bring_down_after_upright_s, control.dt_s, self.counters
         )
 
+    def _restart(self) -> dict:
+        """The twin's first observation after a reset, a demonstration maybe beginning."""
+        observation = self.env.reset().observation
+        if self.demonstrations is not None:
+            self.demonstrations.restarted(self.env.physics)
+        return observation
+
+    def _demonstrated(self) -> np.ndarray | None:
+        """A playing demonstration's action, or None: the agent's own."""
+        return None if self.demonstrations is None else self.demonstrations.next_action()
+
     def step(self, k: int) -> Step:
         agent = self.agent
         features = self.observation["features"]
-        action = agent.explore(features, k)
+        action = self._demonstrated()
+        if action is None:
+            action = agent.explore(features, k)
         time_step = self.env.step(action)
         observation = time_step.observation
         agent.memory.add(features, action, time_step.reward, observation["features"])
         losses, updates = agent.train_step(k)
         row = training_log.step_row(observation, float(action[0]), time_step.reward)
         if self.restarts(time_step):
-            observation = self.env.reset().observation
+            observation = self._restart()
         self.observation = observation
         return Step(row, losses, updates)
 
     def minute_figures(self) -> dict:
-        return dict(self.counters) | rig_draws(self.env)
+        shown = {}
+        if self.demonstrations is not None:
+            shown = {"demonstrations": self.demonstrations.played}
+        return dict(self.counters) | shown | rig_draws(self.env)
 
     def get_state(self) -> dict:
         state = {
@@ -237,11 +276,15 @@ class DirectSource(StepSource):
         }
         if isinstance(self.env, RandomizedTwin):
             state["rig"] = self.env.get_state()
+        if self.demonstrations is not None:
+            state["demonstrations"] = self.demonstrations.get_state()
         return state
 
     def set_state(self, state: dict) -> None:
         if isinstance(self.env, RandomizedTwin):
             self.env.set_state(state["rig"])
+        if self.demonstrations is not None:
+            self.demonstrations.set_state(state["demonstrations"])
         set_env_state(self.env, state["env"])
         self.observation = self.env.task.get_observation(self.env.physics)
         self.restarts.bring_down.upright_steps = state["upright_steps"]
