@@ -28,7 +28,7 @@ from safetensors.numpy import save
 
 from agents.config import DDPGConfig
 from agents.dense import param_count, tensor_shapes
-from agents.memory import ReplayMemory
+from agents.memory import DEMONSTRATION_MEMORY_SIZE, ReplayMemory
 
 ACTOR = "actor"
 AGENT = "agent"
@@ -83,6 +83,8 @@ def expected_shapes(config: DDPGConfig, kind: str) -> dict[str, tuple[int, ...]]
         shapes["memory.data"] = (config.memory_size, width)
         if config.priority_exponent > 0:
             shapes["memory.priorities"] = (config.memory_size,)
+        if config.demonstration_rows > 0:
+            shapes["demonstrations.data"] = (DEMONSTRATION_MEMORY_SIZE, width)
     return shapes
 
 

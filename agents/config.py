@@ -67,6 +67,13 @@ class DDPGConfig:
     # Signs of the observation's mirror image, one ±1 per feature: each drawn row is mirrored
     # with probability ½ (agents.memory); (): none (report)
     mirror_signs: tuple[float, ...] = ()
+    # Rows of each batch drawn from the demonstrations' own memory once it holds any (Nair et
+    # al. 2018; the source stores a demonstration's transitions there, DDPG.remember); 0: none,
+    # a demonstration's transitions go into M (report)
+    demonstration_rows: int = 0
+    # λ_BC of J_p + λ_BC·Σ_D ‖p̂(o) - a‖²·[q̂(o, a) > q̂(o, p̂(o))] / |D| over those rows: the
+    # Q-filtered behaviour cloning of Nair et al. 2018; 0: none
+    demonstration_bc_weight: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -196,6 +203,30 @@ class DDPGConfig:
             ),
             "mirror_signs",
             f"() or obs_dim = {self.obs_dim} signs, each -1 or 1",
+        )
+        _require(
+            self,
+            _is_int(self.demonstration_rows) and 0 <= self.demonstration_rows < self.batch_size,
+            "demonstration_rows",
+            f"an int in [0, batch_size = {self.batch_size})",
+        )
+        _require(
+            self,
+            self.demonstration_rows == 0 or self.priority_exponent == 0,
+            "demonstration_rows",
+            "0 with prioritised replay (priority_exponent > 0): the two are not combined",
+        )
+        _require(
+            self,
+            _is_real(self.demonstration_bc_weight) and self.demonstration_bc_weight >= 0,
+            "demonstration_bc_weight",
+            ">= 0",
+        )
+        _require(
+            self,
+            self.demonstration_bc_weight == 0 or self.demonstration_rows > 0,
+            "demonstration_bc_weight",
+            "0 without demonstration_rows (it weighs the cloning of the rows drawn from them)",
         )
         _require(self, _is_int(self.seed) and self.seed >= 0, "seed", "an int >= 0")
 

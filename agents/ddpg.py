@@ -56,6 +56,18 @@ knew before the critic has learned anything (fine-tuning, twin.train --init-from
 (o·s, -a, r, d, o'·s) with probability ½ (agents.memory), so that a plant symmetric under s
 teaches both sides from every experience; the update itself is unchanged.
 
+`demonstration_rows` D > 0 (0 by default) gives the demonstrations a replay memory of their own
+(``remember`` stores a demonstrated transition there, not in M) and draws D of each batch's
+|B| rows from it once it holds any, the other |B| - D from M, as Nair et al. 2018 do
+(twin.demonstration plays the demonstrations). `demonstration_bc_weight` λ_BC then adds their
+Q-filtered behaviour cloning to J_p,
+
+    λ_BC/D · Σ_{i ∈ D} ‖p̂(o_i) - a_i‖² · [q̂_1(o_i, a_i) > q̂_1(o_i, p̂(o_i))]
+
+so that the actor is drawn to a demonstrated action only where the critic rates it above the
+actor's own. The memory (``DEMONSTRATION_MEMORY_SIZE`` rows) stores n-step transitions and
+mirrors as M does, and draws uniformly (not combined with prioritised replay).
+
 torch runs with one thread (set in the constructor, for the whole process): these matrices
 are small, and a second thread on a 2-core machine under load made them 6-10 times slower
 (libraries.md).
@@ -73,7 +85,7 @@ from agents import checkpoint
 from agents.adam import FlatAdam
 from agents.config import DDPGConfig
 from agents.dense import glorot_uniform, join_named, named_views
-from agents.memory import ReplayMemory
+from agents.memory import DEMONSTRATION_MEMORY_SIZE, ReplayMemory
 from agents.mlp import MLP
 from agents.noise import OUNoise
 from agents.policy import NumpyActor
@@ -94,9 +106,9 @@ class DDPG:
     ) -> None:
         torch.set_num_threads(1)
         self.config = config = config if config is not None else DDPGConfig()
-        # The first three children are those of spawn(3): the target noise changed no other seed.
-        seeds = np.random.SeedSequence(config.seed).spawn(4)
-        init_seed, memory_seed, noise_seed, target_noise_seed = seeds
+        # The first children are those of a shorter spawn: a later stream changed no other seed.
+        seeds = np.random.SeedSequence(config.seed).spawn(5)
+        init_seed, memory_seed, noise_seed, target_noise_seed, demonstration_seed = seeds
         init_rng = np.random.default_rng(init_seed)
 
         def network(sizes: tuple[int, ...], output_bound: float | None, norm: bool) -> MLP:
@@ -126,16 +138,27 @@ class DDPG:
         self.noise = OUNoise(config.ou_mu, config.dt_s, noise_seed)
         self.target_noise_rng = np.random.default_rng(target_noise_seed)  # ε̃ of the smoothing
         numpy_params = self.actor.params.numpy()
-        self.memory = ReplayMemory(
-            config.memory_size,
-            config.obs_dim,
-            config.action_dim,
-            memory_seed,
-            numpy_params.dtype,
-            config.n_step,
-            config.gamma,
-            config.priority_exponent,
-            np.array(config.mirror_signs) if config.mirror_signs else None,
+
+        def memory(size: int, seed: np.random.SeedSequence, priority_exponent: float):
+            mirror_signs = np.array(config.mirror_signs) if config.mirror_signs else None
+            return ReplayMemory(
+                size,
+                config.obs_dim,
+                config.action_dim,
+                seed,
+                numpy_params.dtype,
+                config.n_step,
+                config.gamma,
+                priority_exponent,
+                mirror_signs,
+            )
+
+        self.memory = memory(config.memory_size, memory_seed, config.priority_exponent)
+        #: The demonstrations' own memory (``demonstration_rows`` > 0), else None.
+        self.demonstrations = (
+            memory(DEMONSTRATION_MEMORY_SIZE, demonstration_seed, 0.0)
+            if config.demonstration_rows
+            else None
         )
         self.importance_exponent = LinearSchedule(
             config.importance_exponent_init, 1.0, config.total_steps
@@ -163,6 +186,19 @@ class DDPG:
         """p̂_{w_p}(o_k) + n_k, the training-phase action, with σ decayed to `step`."""
         return self.policy(obs) + self.noise.sample(self.sigma(step))
 
+    def remember(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        next_obs: np.ndarray,
+        demonstrated: bool = False,
+    ) -> None:
+        """Store a transition: a demonstrated one in the demonstrations' memory if the agent
+        has one (``demonstration_rows``), else, as every other, in M."""
+        shown = demonstrated and self.demonstrations is not None
+        (self.demonstrations if shown else self.memory).add(obs, action, reward, next_obs)
+
     def update(self, step: int) -> dict[str, float]:
         """One training pass of the Alg. on a batch from `memory`, learning rates at `step`.
 
@@ -173,7 +209,7 @@ class DDPG:
         1 % of an update.
         """
         config, work = self.config, self._work
-        work.fill(self.memory, self.importance_exponent(step))
+        work.fill(self.memory, self.importance_exponent(step), self.demonstrations)
         self.update_count += 1
         actor_steps = self.update_count % config.actor_delay == 0
         actor_learns = actor_steps and step >= config.critic_warmup_steps
@@ -197,6 +233,8 @@ class DDPG:
         if self.memory.prioritized:
             self.memory.update_priorities(work.rows, work.td_errors[0].numpy())
         if actor_learns:
+            if config.demonstration_bc_weight > 0 and work.demonstrated:
+                work.add_cloning_gradient(config.demonstration_bc_weight)
             if config.actor_smoothness_penalty > 0:
                 work.add_smoothness_gradient(config.actor_smoothness_penalty)
             work.actor.backward()
@@ -292,6 +330,8 @@ class DDPG:
         tensors["memory.data"] = self.memory.data
         if self.memory.prioritized:
             tensors["memory.priorities"] = self.memory.priorities
+        if self.demonstrations is not None:
+            tensors["demonstrations.data"] = self.demonstrations.data
         state = {
             "update_count": self.update_count,
             "adam_steps": {name: adam.steps.item() for name, adam in self._adams().items()},
@@ -299,6 +339,8 @@ class DDPG:
             "noise": self.noise.get_state(),
             "target_noise": self.target_noise_rng.bit_generator.state,
         }
+        if self.demonstrations is not None:
+            state["demonstrations"] = self.demonstrations.get_state()
         checkpoint.write(path, checkpoint.TRAINING_STATE, self.config, tensors, state)
 
     @classmethod
@@ -314,6 +356,9 @@ class DDPG:
             adam.steps.fill_(ckpt.state["adam_steps"][name])
         memory = ckpt.tensors["memory.data"], ckpt.state["memory"]
         agent.memory.set_state(*memory, ckpt.tensors.get("memory.priorities"))
+        if agent.demonstrations is not None:
+            demonstrations = ckpt.tensors["demonstrations.data"], ckpt.state["demonstrations"]
+            agent.demonstrations.set_state(*demonstrations)
         agent.noise.set_state(ckpt.state["noise"])
         if "target_noise" in ckpt.state:  # files written before the option have none (σ̃ = 0)
             agent.target_noise_rng.bit_generator.state = ckpt.state["target_noise"]
@@ -346,7 +391,8 @@ class _Workspace:
     sampled rows [o | a | r | d | o']; `critic_input` is critic 1's fused batch
     [(o, a); (o, p̂(o))], whose first half is critic 2's input; `grad_q` is ∂J/∂q̂_1 for it,
     whose second half is the constant ∂J_p/∂q̂_1 = -1/|B|. With prioritised replay `rows` are
-    the sampled rows' indices and `weights` their importance weights.
+    the sampled rows' indices and `weights` their importance weights. The batch's last
+    `demonstrated` rows were drawn from the demonstrations' memory (0 without one).
     """
 
     def __init__(self, agent: DDPG, dtype: torch.dtype) -> None:
@@ -358,7 +404,10 @@ class _Workspace:
         self.weights_numpy = np.ones(batch_size, memory.data.dtype)
         self.weights = torch.from_numpy(self.weights_numpy)
         self.weighted = memory.prioritized
+        self.demonstration_rows = agent.config.demonstration_rows
+        self.demonstrated = 0
         batch = torch.from_numpy(self.batch_numpy)
+        self.sampled_action = batch[:, memory.action]
         obs, next_obs = batch[:, memory.obs], batch[:, memory.next_obs]
         self.reward = batch[:, memory.reward]
         self.discount = batch[:, memory.discount]
@@ -388,12 +437,22 @@ class _Workspace:
         if agent.config.actor_smoothness_penalty > 0:  # the actor over [o; o']
             actor_input = obs.new_zeros((2 * batch_size, obs_dim))
             self._copies += [(actor_input[:batch_size], obs), (actor_input[batch_size:], next_obs)]
-            self.grad_policy_action = grad_policy_action
             self.actor = agent.actor.batch_pass(actor_input, 2 * batch_size, None, penalty)
             self.action_change = torch.zeros_like(self.actor.y[:batch_size])
         else:
             self.actor = agent.actor.batch_pass(obs, batch_size, grad_policy_action, penalty)
         self.policy_action = self.actor.y[:batch_size]  # p̂(o)
+        self.grad_policy_action = grad_policy_action
+        demonstrated = slice(batch_size - self.demonstration_rows, batch_size)
+        self.cloning = [
+            self.policy_action[demonstrated],
+            self.sampled_action[demonstrated],
+            critic.y[:batch_size, 0][demonstrated],
+            critic.y[batch_size:, 0][demonstrated],
+            grad_policy_action[demonstrated],
+        ]
+        self.cloning_error = torch.zeros_like(self.cloning[0])
+        self.q_filter = torch.zeros(self.demonstration_rows, dtype=torch.bool)
         self.q_sampled = [critic_pass.y[:batch_size, 0] for critic_pass in self.critics]
         self.grad_q_sampled = [grad_q[:batch_size, 0]] + [p.grad_output[:, 0] for p in others]
         self.td_errors = [torch.zeros(batch_size, dtype=dtype) for _ in self.critics]
@@ -401,17 +460,37 @@ class _Workspace:
         self._next_qs = [target.y[:, 0] for target in self.target_critics]
         self.next_q = self._next_qs[0] if len(self._next_qs) == 1 else torch.zeros_like(self.target)
 
-    def fill(self, memory: ReplayMemory, importance_exponent: float) -> None:
+    def fill(
+        self,
+        memory: ReplayMemory,
+        importance_exponent: float,
+        demonstrations: ReplayMemory | None = None,
+    ) -> None:
         """Sample a batch (by priority if the memory is prioritized, with importance weights
-        for ``importance_exponent``) and lay it out in the network inputs."""
+        for ``importance_exponent``; its last ``demonstration_rows`` from ``demonstrations``
+        if it holds any) and lay it out in the network inputs."""
+        shown = demonstrations is not None and len(demonstrations) > 0
+        self.demonstrated = self.demonstration_rows if shown else 0
+        own = self.batch_size - self.demonstrated
         if memory.prioritized:
             _, self.rows[:], self.weights_numpy[:] = memory.sample_prioritized(
                 self.batch_size, importance_exponent, out=self.batch_numpy
             )
         else:
-            memory.sample(self.batch_size, out=self.batch_numpy)
+            memory.sample(own, out=self.batch_numpy[:own])
+        if self.demonstrated:
+            demonstrations.sample(self.demonstrated, out=self.batch_numpy[own:])
         for destination, source in self._copies:
             destination.copy_(source)
+
+    def add_cloning_gradient(self, weight: float) -> None:
+        """The actor's ∂J_p/∂p̂ on the demonstrated rows with λ_BC/D·Σ ‖p̂(o) - a‖² where the
+        critic rates a above p̂(o) (the Q filter): 2λ_BC/D·(p̂(o) - a) added there."""
+        policy_action, action, q_action, q_policy, grad = self.cloning
+        torch.gt(q_action, q_policy, out=self.q_filter)
+        torch.sub(policy_action, action, out=self.cloning_error)
+        self.cloning_error.mul_(self.q_filter.unsqueeze(1))
+        grad.add_(self.cloning_error, alpha=2 * weight / self.demonstration_rows)
 
     def add_smoothness_gradient(self, penalty: float) -> None:
         """The actor's ∂J_p/∂p̂ over [o; o'] with λ_T·mean_B ‖p̂(o) - p̂(o')‖²: the critic's

@@ -9,6 +9,9 @@ import numpy as np
 
 #: ε of the priorities p = |δ| + ε: a row whose TD error is 0 is still drawn now and then.
 PRIORITY_EPS = 1e-6
+#: Rows of the demonstrations' memory (DDPGConfig.demonstration_rows): 200 s of them, some
+#: hundred swing-ups, oldest overwritten first.
+DEMONSTRATION_MEMORY_SIZE = 10_000
 
 
 class ReplayMemory:

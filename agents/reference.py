@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional
@@ -52,7 +53,8 @@ def _module(net: MLP) -> nn.Sequential:
 
 class AutogradDDPG:
     """A copy of `agent` (weights, targets, memory and target noise with their RNG states,
-    update count) updated by autograd, TD3's options and prioritised replay included."""
+    update count) updated by autograd, TD3's options, prioritised replay and the
+    demonstrations' rows and cloning included."""
 
     def __init__(self, agent: DDPG) -> None:
         torch.set_num_threads(1)
@@ -66,18 +68,23 @@ class AutogradDDPG:
         self.actor_lr, self.critic_lr = agent.actor_lr, agent.critic_lr
         self.importance_exponent = agent.importance_exponent
         self.memory = copy.deepcopy(agent.memory)
+        self.demonstrations = copy.deepcopy(agent.demonstrations)
         self.target_noise_rng = copy.deepcopy(agent.target_noise_rng)
         self.update_count = agent.update_count
 
     def update(self, step: int) -> dict[str, float]:
         config, memory = self.config, self.memory
+        demonstrations = self.demonstrations is not None and len(self.demonstrations) > 0
+        shown = config.demonstration_rows if demonstrations else 0  # the rows drawn from them
         if memory.prioritized:
             sampled, drawn, weights = memory.sample_prioritized(
                 config.batch_size, self.importance_exponent(step)
             )
             weights = torch.from_numpy(weights.astype(sampled.dtype))
         else:
-            sampled, weights = memory.sample(config.batch_size), None
+            sampled, weights = memory.sample(config.batch_size - shown), None
+        if shown:
+            sampled = np.concatenate([sampled, self.demonstrations.sample(shown)])
         batch = torch.from_numpy(sampled)
         obs, action = batch[:, memory.obs], batch[:, memory.action]
         reward, discount = batch[:, memory.reward], batch[:, memory.discount]
@@ -117,6 +124,14 @@ class AutogradDDPG:
         if config.actor_preactivation_penalty > 0:
             u = self.actor[:-1](policy_input)  # the layers before the bound: the pre-tanh output
             actor_cost = actor_cost + config.actor_preactivation_penalty * u.square().mean()
+        if config.demonstration_bc_weight > 0 and shown:
+            demonstrated = slice(len(obs) - shown, len(obs))
+            with torch.no_grad():
+                q_action = self.critics[0](torch.cat([obs, action], 1))[demonstrated, 0]
+                q_policy = self.critics[0](torch.cat([obs, policy_action], 1))[demonstrated, 0]
+            error = (policy_action[demonstrated] - action[demonstrated]).square().sum(1)
+            cloning = (error * (q_action > q_policy)).sum() / shown
+            actor_cost = actor_cost + config.demonstration_bc_weight * cloning
         if smoothing:
             change = policy_action - actions[len(obs) :]
             actor_cost = (

@@ -181,6 +181,9 @@ def filled_agent(config: DDPGConfig, dtype=torch.float32, transitions=300) -> DD
         obs, next_obs = rng.uniform(-1, 1, (2, config.obs_dim))
         discount = 0.0 if k % 7 == 0 else 1.0
         agent.memory.add(obs, rng.uniform(-2, 2, 1), rng.normal(), next_obs, discount)
+        if agent.demonstrations is not None and k % 3 == 0:
+            action = rng.choice([-1.0, 1.0], 1)
+            agent.remember(obs, action, rng.normal() + 1, next_obs, demonstrated=True)
     return agent
 
 
@@ -220,6 +223,17 @@ def filled_agent(config: DDPGConfig, dtype=torch.float32, transitions=300) -> DD
             "actor_preactivation_penalty": 0.1,
             "twin_critics": True,
             "target_noise_sigma": 0.2,
+            "actor_delay": 2,
+        },
+        {"demonstration_rows": 16},
+        {"demonstration_rows": 16, "demonstration_bc_weight": 2.0},
+        {
+            "demonstration_rows": 8,
+            "demonstration_bc_weight": 0.5,
+            "actor_smoothness_penalty": 0.5,
+            "mirror_signs": (-1, -1, 1, -1, -1, -1, -1, -1),
+            "n_step": 3,
+            "twin_critics": True,
             "actor_delay": 2,
         },
     ],

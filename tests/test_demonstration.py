@@ -132,3 +132,18 @@ def test_a_direct_source_stores_the_demonstrations_actions_then_the_agents(tmp_p
     assert abs(x_m) > 0.01  # the commands moved the cart
     none = DirectSource(TrainConfig(model="short_rod", minutes=0.1), agent, ControlConfig())
     assert "demonstrations" not in none.minute_figures()
+
+
+def test_with_demonstration_rows_the_source_stores_a_demonstration_in_their_own_memory(tmp_path):
+    commands_m_s = bang_bang(30)
+    path = demonstration_file(tmp_path, {"model": "short_rod", "commands_m_s": commands_m_s})
+    config = TrainConfig("short_rod", 0.1, demonstrations=path, demonstration_share=1.0)
+    agent = DDPG(DDPGConfig(batch_size=4, total_steps=300, demonstration_rows=2))
+    source = DirectSource(config, agent, ControlConfig())
+    for k in range(40):
+        source.step(k)
+    shown = agent.demonstrations
+    assert len(shown) == 30 and len(agent.memory) == 10
+    np.testing.assert_allclose(
+        shown.data[:30, shown.action][:, 0], np.array(commands_m_s) / V_MAX_M_S, rtol=1e-6
+    )

@@ -420,6 +420,7 @@ def test_bad_arguments_are_clear_errors(tmp_path, capsys):
         (["--demonstrations", str(shown)], "is of model 'short_rod', the run's is 'long_rod'"),
         (["--demonstration-share", "1.5"], "demonstration_share must lie in [0, 1], got 1.5"),
         (["--demonstrations", str(shown), "--link", "can", "--model", "short_rod"], "alone"),
+        (["--agent", "demonstration_rows=8"], "it needs --demonstrations OPTIMAL_JSON"),
     ):
         with pytest.raises(SystemExit) as exit_:
             train.main([*options, "--out", str(tmp_path / "z"), *SHORT])

@@ -347,6 +347,11 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
         seed=config.seed,
         dt_s=control.dt_s,
     )
+    if agent.demonstration_rows and config.demonstrations is None:
+        raise InputError(
+            "--agent demonstration_rows draws from the demonstrations' memory: it needs "
+            "--demonstrations OPTIMAL_JSON to fill it"
+        )
     if args.link != "can":
         return config, agent, None
     if config.restart_anywhere_share:

@@ -250,11 +250,13 @@ class DirectSource(StepSource):
         agent = self.agent
         features = self.observation["features"]
         action = self._demonstrated()
-        if action is None:
+        demonstrated = action is not None
+        if not demonstrated:
             action = agent.explore(features, k)
         time_step = self.env.step(action)
         observation = time_step.observation
-        agent.memory.add(features, action, time_step.reward, observation["features"])
+        reward, next_features = time_step.reward, observation["features"]
+        agent.remember(features, action, reward, next_features, demonstrated)
         losses, updates = agent.train_step(k)
         row = training_log.step_row(observation, float(action[0]), time_step.reward)
         if self.restarts(time_step):
