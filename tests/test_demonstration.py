@@ -1,6 +1,7 @@
 """Demonstrations (twin.demonstration): the file read and checked, the restarts that play
 one, the actions handed out, and their place in a training run's replay memory."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -11,13 +12,19 @@ from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin.cli import InputError
 from twin.config import ControlConfig
-from twin.demonstration import Demonstrations, hanging_at_rest, read_commands
+from twin.demonstration import (
+    SHIPPED_DIR,
+    Demonstrations,
+    demonstration_file,
+    hanging_at_rest,
+    read_commands,
+)
 from twin.trainer import DirectSource, TrainConfig
 
 V_MAX_M_S = ControlConfig().v_max_m_s
 
 
-def demonstration_file(tmp_path, document) -> str:
+def written(tmp_path, document) -> str:
     path = tmp_path / "optimal.json"
     path.write_text(json.dumps(document))
     return str(path)
@@ -29,9 +36,9 @@ def bang_bang(steps: int) -> list[float]:
 
 
 def test_the_commands_are_read_as_normalised_actions(tmp_path):
-    path = demonstration_file(tmp_path, {"model": "short_rod", "commands_m_s": [0.5, -0.25]})
+    path = written(tmp_path, {"model": "short_rod", "commands_m_s": [0.5, -0.25]})
     np.testing.assert_array_equal(read_commands(path, "short_rod", 0.5), [1.0, -0.5])
-    path = demonstration_file(tmp_path, {"model": "models/short_rod.xml", "commands_m_s": [0.1]})
+    path = written(tmp_path, {"model": "models/short_rod.xml", "commands_m_s": [0.1]})
     assert read_commands(path, "short_rod", 0.5) == pytest.approx([0.2])
 
 
@@ -118,7 +125,7 @@ def test_a_direct_source_stores_the_demonstrations_actions_then_the_agents(tmp_p
     """From the start (hanging rest) the demonstration acts for its 30 steps, the agent after;
     the memory holds both as transitions, and the minute's figures count the demonstration."""
     commands_m_s = bang_bang(30)
-    path = demonstration_file(tmp_path, {"model": "short_rod", "commands_m_s": commands_m_s})
+    path = written(tmp_path, {"model": "short_rod", "commands_m_s": commands_m_s})
     config = TrainConfig("short_rod", 0.1, demonstrations=path, demonstration_share=1.0)
     agent = DDPG(DDPGConfig(batch_size=4, total_steps=300))
     source = DirectSource(config, agent, ControlConfig())
@@ -136,7 +143,7 @@ def test_a_direct_source_stores_the_demonstrations_actions_then_the_agents(tmp_p
 
 def test_with_demonstration_rows_the_source_stores_a_demonstration_in_their_own_memory(tmp_path):
     commands_m_s = bang_bang(30)
-    path = demonstration_file(tmp_path, {"model": "short_rod", "commands_m_s": commands_m_s})
+    path = written(tmp_path, {"model": "short_rod", "commands_m_s": commands_m_s})
     config = TrainConfig("short_rod", 0.1, demonstrations=path, demonstration_share=1.0)
     agent = DDPG(DDPGConfig(batch_size=4, total_steps=300, demonstration_rows=2))
     source = DirectSource(config, agent, ControlConfig())
@@ -147,3 +154,49 @@ def test_with_demonstration_rows_the_source_stores_a_demonstration_in_their_own_
     np.testing.assert_allclose(
         shown.data[:30, shown.action][:, 0], np.array(commands_m_s) / V_MAX_M_S, rtol=1e-6
     )
+
+
+def test_the_first_demonstrations_play_in_a_row_each_asking_for_the_next():
+    physics = twin.make_env("short_rod").physics
+    physics.set_state(0.0, np.pi)
+    shown = Demonstrations(np.array([0.5, -0.5]), share=0.0, seed=0, first=2)
+    wanted = []
+    for _ in range(3):
+        shown.restarted(physics)
+        while shown.next_action() is not None:
+            wanted.append(shown.restart_wanted())
+    assert wanted == [False, True, False, False] and shown.played == 2
+    with pytest.raises(ValueError, match="first must be >= 0"):
+        Demonstrations(np.array([0.5]), share=0.0, seed=0, first=-1)
+
+
+def test_a_run_begins_with_its_first_demonstrations_each_from_hanging_rest(tmp_path):
+    commands_m_s = bang_bang(30)
+    path = written(tmp_path, {"model": "short_rod", "commands_m_s": commands_m_s})
+    config = TrainConfig("short_rod", 0.1, demonstrations=path, demonstration_share=0.0)
+    config = dataclasses.replace(config, demonstrations_first=3)
+    agent = DDPG(DDPGConfig(batch_size=4, total_steps=300))
+    source = DirectSource(config, agent, ControlConfig())
+    for k in range(100):
+        source.step(k)
+    memory = agent.memory
+    stored = memory.data[:100, memory.action][:, 0]
+    np.testing.assert_allclose(stored[:90], np.tile(commands_m_s, 3) / V_MAX_M_S, rtol=1e-6)
+    assert not np.isin(stored[90:], (-1.0, 1.0)).any()
+    speeds = memory.data[:100, [1, 4]]  # v̂ and ω̂: 0 as the estimators restart
+    assert (speeds[[0, 30, 60]] == 0).all() and (speeds[[29, 59, 89]] != 0).all()
+    figures = source.minute_figures()
+    assert figures["demonstrations"] == 3 and figures["bring_downs"] == 0
+
+
+def test_the_shipped_demonstration_swings_the_model_up(tmp_path):
+    path = demonstration_file("optimal", "short_rod")
+    assert path == SHIPPED_DIR / "short_rod.json"
+    env = twin.make_env("short_rod")
+    env.reset()
+    for action in read_commands(path, "short_rod", V_MAX_M_S):
+        env.step(np.array([action]))
+    assert abs(env.physics.pole_angle_rad()) < 0.05
+    assert abs(env.physics.pole_angular_velocity_rad_s()) < 0.5
+    with pytest.raises(InputError, match=r"no shipped demonstration of 'my_rig.xml' \(shipped: "):
+        demonstration_file("optimal", "my_rig.xml")

@@ -37,7 +37,7 @@ import twin
 from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
-from twin import boxes, overrides, recipes
+from twin import boxes, demonstration, overrides, recipes
 from twin.actors import actor_or_run_file, check_fits_the_twin
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
@@ -52,7 +52,6 @@ from twin.cli import (
     user_errors_reported,
 )
 from twin.config import ControlConfig
-from twin.demonstration import read_commands
 from twin.files import timestamped_output
 from twin.recipes import AGENT_SET_BY, CONTROL_SET_BY
 from twin.trainer import (
@@ -95,6 +94,7 @@ TRAIN_OPTIONS = {
     "mirror": "mirror",
     "demonstrations": "demonstrations",
     "demonstration_share": "demonstration_share",
+    "demonstrations_first": "demonstrations_first",
 }
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
 EPILOG = f"""exit status:
@@ -215,9 +215,11 @@ def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.Arg
         "--demonstrations",
         metavar="OPTIMAL_JSON",
         help="learn from a demonstration: the time-optimal swing-up of the model "
-        "(optimal.json of python -m eval.optimal --model MODEL) played open loop in place of "
-        "the agent's actions after a share of the restarts from hanging rest, its transitions "
-        "stored as the agent's (twin.demonstration). Direct link only",
+        "(optimal.json of python -m eval.optimal --model MODEL, or optimal: the one shipped "
+        "in models/demonstrations/) played open loop in place of the agent's actions after a "
+        "share of the restarts from hanging rest, its transitions stored as the agent's or, "
+        "with --agent demonstration_rows=D, in a memory of their own (twin.demonstration). "
+        "Direct link only",
     )
     parser.add_argument(
         "--demonstration-share",
@@ -226,6 +228,15 @@ def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.Arg
         metavar="SHARE",
         help="the share (0 to 1) of the restarts from hanging rest (the start, bring-downs, "
         "hard-limit resets) that play --demonstrations",
+    )
+    parser.add_argument(
+        "--demonstrations-first",
+        type=number(int, at_least=0),
+        default=defaults.demonstrations_first,
+        metavar="N",
+        help="begin the run with N of --demonstrations in a row, the twin restarted from "
+        "hanging rest after each (on a rig drawn anew with --randomize); their steps are the "
+        "run's",
     )
     parser.add_argument(
         "--init-from",
@@ -322,9 +333,11 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
     config = TrainConfig(**options | {"model": str(args.model), "init_from": None})
     twin.models.load(config.model)
     if config.demonstrations is not None:  # checked now; the run reads it where it starts
-        shown = Path(config.demonstrations).resolve()
-        config = dataclasses.replace(config, demonstrations=str(shown))
-        read_commands(shown, config.model, control.v_max_m_s)
+        if config.demonstrations != demonstration.SHIPPED:
+            shown = str(Path(config.demonstrations).resolve())
+            config = dataclasses.replace(config, demonstrations=shown)
+        shown = demonstration.demonstration_file(config.demonstrations, config.model)
+        demonstration.read_commands(shown, config.model, control.v_max_m_s)
     if config.x_ref_practice_m > control.x_safe_m:
         raise InputError(
             f"--x-ref-practice {config.x_ref_practice_m:g} m is beyond x_safe = "

@@ -34,7 +34,7 @@ from agents.ddpg import DDPG
 from twin import boxes, training_log
 from twin.cli import InputError, RunStopped
 from twin.config import ControlConfig
-from twin.demonstration import Demonstrations, read_commands
+from twin.demonstration import Demonstrations, demonstration_file, read_commands
 from twin.files import write_text_atomically, written_atomically
 from twin.randomization import RandomizedTwin
 from twin.snapshot import get_env_state, load_state, save_state, set_env_state
@@ -85,11 +85,14 @@ class TrainConfig:
     #: (DDPGConfig.mirror_signs, set to the observation's, ControlConfig.mirror_signs); False:
     #: as stored (the report).
     mirror: bool = False
-    #: A demonstration (twin.demonstration): eval.optimal's optimal.json of the model, its
-    #: swing-up played in place of the agent's actions at the share ``demonstration_share``
-    #: of the restarts from hanging rest; None: the agent acts throughout, as the report.
+    #: A demonstration (twin.demonstration): eval.optimal's optimal.json of the model (or
+    #: "optimal", the one shipped for it), its swing-up played in place of the agent's actions
+    #: at the share ``demonstration_share`` of the restarts from hanging rest; None: the agent
+    #: acts throughout, as the report.
     demonstrations: str | None = None
     demonstration_share: float = 0.5
+    #: Demonstrations the run begins with, one after another (twin.demonstration).
+    demonstrations_first: int = 0
 
     def steps(self, dt_s: float) -> int:
         """The run's training steps at the control period ``dt_s`` (ControlConfig.dt_s)."""
@@ -109,6 +112,8 @@ class TrainConfig:
             )
         check_share("restart_anywhere_share", self.restart_anywhere_share)
         check_share("demonstration_share", self.demonstration_share)
+        if not self.demonstrations_first >= 0:
+            raise ValueError(f"demonstrations_first must be >= 0, got {self.demonstrations_first}")
         self.x_ref()  # PracticeSteps refuses a hold <= 0 (x_safe: twin.train, the task)
 
     def x_ref(self) -> float | PracticeSteps:
@@ -215,9 +220,10 @@ def demonstrations(config: TrainConfig, control: ControlConfig) -> Demonstration
     run's seed apart from its other streams; None without. InputError for a bad file."""
     if config.demonstrations is None:
         return None
-    actions = read_commands(config.demonstrations, config.model, control.v_max_m_s)
+    path = demonstration_file(config.demonstrations, config.model)
+    actions = read_commands(path, config.model, control.v_max_m_s)
     seed = np.random.SeedSequence(config.seed, spawn_key=(DEMONSTRATION_STREAM,))
-    return Demonstrations(actions, config.demonstration_share, seed)
+    return Demonstrations(actions, config.demonstration_share, seed, config.demonstrations_first)
 
 
 class DirectSource(StepSource):
@@ -246,6 +252,10 @@ class DirectSource(StepSource):
         """A playing demonstration's action, or None: the agent's own."""
         return None if self.demonstrations is None else self.demonstrations.next_action()
 
+    def _demonstration_ended(self) -> bool:
+        """Whether one of the run's first demonstrations has just ended (the next one comes)."""
+        return self.demonstrations is not None and self.demonstrations.restart_wanted()
+
     def step(self, k: int) -> Step:
         agent = self.agent
         features = self.observation["features"]
@@ -259,7 +269,7 @@ class DirectSource(StepSource):
         agent.remember(features, action, reward, next_features, demonstrated)
         losses, updates = agent.train_step(k)
         row = training_log.step_row(observation, float(action[0]), time_step.reward)
-        if self.restarts(time_step):
+        if self.restarts(time_step) or self._demonstration_ended():
             observation = self._restart()
         self.observation = observation
         return Step(row, losses, updates)
