@@ -19,6 +19,7 @@ from twin.demonstration import (
     hanging_at_rest,
     read_commands,
 )
+from twin.safeguard import Safeguard
 from twin.trainer import DirectSource, TrainConfig
 
 V_MAX_M_S = ControlConfig().v_max_m_s
@@ -189,14 +190,21 @@ def test_a_run_begins_with_its_first_demonstrations_each_from_hanging_rest(tmp_p
     assert figures["demonstrations"] == 3 and figures["bring_downs"] == 0
 
 
-def test_the_shipped_demonstration_swings_the_model_up(tmp_path):
-    path = demonstration_file("optimal", "short_rod")
-    assert path == SHIPPED_DIR / "short_rod.json"
-    env = twin.make_env("short_rod")
+@pytest.mark.parametrize("model", ["long_rod", "short_rod"])
+def test_the_shipped_demonstration_swings_the_model_up_with_no_safeguard_acting(model):
+    """Through the whole twin (encoders, PLLs, safeguards), as eval.optimal's replay."""
+    path = demonstration_file("optimal", model)
+    assert path == SHIPPED_DIR / f"{model}.json"
+    env = twin.make_env(model)
     env.reset()
-    for action in read_commands(path, "short_rod", V_MAX_M_S):
+    for action in read_commands(path, model, V_MAX_M_S):
         env.step(np.array([action]))
+        assert env.task.active_safeguard == Safeguard.NONE
     assert abs(env.physics.pole_angle_rad()) < 0.05
     assert abs(env.physics.pole_angular_velocity_rad_s()) < 0.5
-    with pytest.raises(InputError, match=r"no shipped demonstration of 'my_rig.xml' \(shipped: "):
+
+
+def test_a_model_without_a_shipped_demonstration_is_named_with_those_shipped():
+    message = r"no shipped demonstration of 'my_rig.xml' \(shipped: long_rod, short_rod\)"
+    with pytest.raises(InputError, match=message):
         demonstration_file("optimal", "my_rig.xml")
