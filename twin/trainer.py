@@ -90,7 +90,7 @@ class TrainConfig:
     #: at the share ``demonstration_share`` of the restarts from hanging rest; None: the agent
     #: acts throughout, as the report.
     demonstrations: str | None = None
-    demonstration_share: float = 0.5
+    demonstration_share: float = 1.0
     #: Demonstrations the run begins with, one after another (twin.demonstration).
     demonstrations_first: int = 0
 
