@@ -443,20 +443,19 @@ class _Workspace:
             self.actor = agent.actor.batch_pass(obs, batch_size, grad_policy_action, penalty)
         self.policy_action = self.actor.y[:batch_size]  # p̂(o)
         self.grad_policy_action = grad_policy_action
-        demonstrated = slice(batch_size - self.demonstration_rows, batch_size)
-        self.cloning = [
-            self.policy_action[demonstrated],
-            self.sampled_action[demonstrated],
-            critic.y[:batch_size, 0][demonstrated],
-            critic.y[batch_size:, 0][demonstrated],
-            grad_policy_action[demonstrated],
-        ]
-        self.cloning_error = torch.zeros_like(self.cloning[0])
-        self.q_filter = torch.zeros(self.demonstration_rows, dtype=torch.bool)
         self.q_sampled = [critic_pass.y[:batch_size, 0] for critic_pass in self.critics]
         self.grad_q_sampled = [grad_q[:batch_size, 0]] + [p.grad_output[:, 0] for p in others]
         self.td_errors = [torch.zeros(batch_size, dtype=dtype) for _ in self.critics]
         self.q_policy = critic.y[batch_size:, 0]
+        # The demonstrated rows' views, for their cloning: a, p̂(o), q̂_1(o, a), q̂_1(o, p̂(o))
+        # and ∂J_p/∂p̂(o).
+        shown = slice(batch_size - self.demonstration_rows, batch_size)
+        self.shown_action = self.sampled_action[shown]
+        self.shown_policy_action = self.policy_action[shown]
+        self.shown_q, self.shown_q_policy = self.q_sampled[0][shown], self.q_policy[shown]
+        self.shown_grad = grad_policy_action[shown]
+        self.cloning_error = torch.zeros_like(self.shown_action)
+        self.q_filter = torch.zeros(self.demonstration_rows, dtype=torch.bool)
         self._next_qs = [target.y[:, 0] for target in self.target_critics]
         self.next_q = self._next_qs[0] if len(self._next_qs) == 1 else torch.zeros_like(self.target)
 
@@ -486,11 +485,10 @@ class _Workspace:
     def add_cloning_gradient(self, weight: float) -> None:
         """The actor's ∂J_p/∂p̂ on the demonstrated rows with λ_BC/D·Σ ‖p̂(o) - a‖² where the
         critic rates a above p̂(o) (the Q filter): 2λ_BC/D·(p̂(o) - a) added there."""
-        policy_action, action, q_action, q_policy, grad = self.cloning
-        torch.gt(q_action, q_policy, out=self.q_filter)
-        torch.sub(policy_action, action, out=self.cloning_error)
+        torch.gt(self.shown_q, self.shown_q_policy, out=self.q_filter)
+        torch.sub(self.shown_policy_action, self.shown_action, out=self.cloning_error)
         self.cloning_error.mul_(self.q_filter.unsqueeze(1))
-        grad.add_(self.cloning_error, alpha=2 * weight / self.demonstration_rows)
+        self.shown_grad.add_(self.cloning_error, alpha=2 * weight / self.demonstration_rows)
 
     def add_smoothness_gradient(self, penalty: float) -> None:
         """The actor's ∂J_p/∂p̂ over [o; o'] with λ_T·mean_B ‖p̂(o) - p̂(o')‖²: the critic's
