@@ -63,7 +63,10 @@ def test_a_bad_demonstration_file_is_an_input_error_naming_what_is_wrong(tmp_pat
     path.write_text(text)
     with pytest.raises(InputError, match=message):
         read_commands(path, "short_rod", V_MAX_M_S)
-    with pytest.raises(InputError, match="no such file"):
+
+
+def test_a_missing_demonstration_file_is_an_input_error(tmp_path):
+    with pytest.raises(InputError, match="missing.json: no such file"):
         read_commands(tmp_path / "missing.json", "short_rod", V_MAX_M_S)
 
 
