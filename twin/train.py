@@ -227,7 +227,7 @@ def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.Arg
         default=defaults.demonstration_share,
         metavar="SHARE",
         help="the share (0 to 1) of the restarts from hanging rest (the start, bring-downs, "
-        "hard-limit resets) that play --demonstrations (default: all)",
+        "hard-limit resets) that play --demonstrations (default: half)",
     )
     parser.add_argument(
         "--demonstrations-first",

@@ -90,7 +90,9 @@ class TrainConfig:
     #: at the share ``demonstration_share`` of the restarts from hanging rest; None: the agent
     #: acts throughout, as the report.
     demonstrations: str | None = None
-    demonstration_share: float = 1.0
+    #: Half: after the other half the agent swings up from rest itself (README, "Learning
+    #: from the time-optimal swing-up": with every one the long rod never learnt to).
+    demonstration_share: float = 0.5
     #: Demonstrations the run begins with, one after another (twin.demonstration).
     demonstrations_first: int = 0
 
