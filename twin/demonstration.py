@@ -75,15 +75,16 @@ def read_commands(path: str | Path, model: str, v_max_m_s: float) -> np.ndarray:
             f"demonstration {path} is of model {of_model!r}, the run's is {model!r}: a "
             "swing-up's commands hold for the rig they were computed for"
         )
+    malformed = InputError(
+        f"demonstration {path}: {COMMANDS_KEY!r} must be a non-empty list of finite speed "
+        "commands [m/s]"
+    )
     try:
         commands_m_s = np.asarray(document[COMMANDS_KEY], dtype=float)
     except (TypeError, ValueError):
-        commands_m_s = np.array([math.nan])
+        raise malformed from None
     if commands_m_s.ndim != 1 or not len(commands_m_s) or not np.isfinite(commands_m_s).all():
-        raise InputError(
-            f"demonstration {path}: {COMMANDS_KEY!r} must be a non-empty list of finite speed "
-            "commands [m/s]"
-        )
+        raise malformed
     return commands_m_s / v_max_m_s
 
 
