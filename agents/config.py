@@ -69,7 +69,7 @@ class DDPGConfig:
     mirror_signs: tuple[float, ...] = ()
     # Rows of each batch drawn from the demonstrations' own memory once it holds any (Nair et
     # al. 2018; the source stores a demonstration's transitions there, DDPG.remember); 0: none,
-    # a demonstration's transitions go into M (report)
+    # demonstrated transitions go into M as any other
     demonstration_rows: int = 0
     # λ_BC of J_p + λ_BC·Σ_D ‖p̂(o) - a‖²·[q̂(o, a) > q̂(o, p̂(o))] / |D| over those rows: the
     # Q-filtered behaviour cloning of Nair et al. 2018; 0: none
