@@ -25,6 +25,7 @@ import numpy as np
 from twin.cli import InputError
 from twin.models import MODELS_DIR
 from twin.physics import RigPhysics
+from twin.sensors import wrap_angle
 from twin.task import check_share
 
 #: The key of the speed commands v*_k [m/s] in a demonstration file (eval.optimal's).
@@ -90,7 +91,7 @@ def read_commands(path: str | Path, model: str, v_max_m_s: float) -> np.ndarray:
 
 def hanging_at_rest(physics: RigPhysics) -> bool:
     """Whether the rig stands as a demonstration starts: the pole hanging, cart and pole still."""
-    hanging = abs(math.remainder(physics.pole_angle_rad() - math.pi, 2 * math.pi)) <= HANGING_RAD
+    hanging = abs(wrap_angle(physics.pole_angle_rad() - math.pi)) <= HANGING_RAD
     still = physics.pole_angular_velocity_rad_s() == 0 and physics.cart_velocity_m_s() == 0
     return hanging and still
 
