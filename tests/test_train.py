@@ -15,6 +15,7 @@ from safetensors.numpy import load_file
 
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
+from tests.test_demonstration import V_MAX_M_S, bang_bang, written
 from twin import boxes, overrides, train, training_log, trial
 from twin.can import protocol
 from twin.can.dsp import DSPConfig
@@ -211,9 +212,8 @@ def test_a_run_with_demonstrations_plays_them_after_restarts_and_resumes_bit_ide
     2 s) each play the 70-step demonstration: the checkpoint at step 150 falls inside the
     second."""
     monkeypatch.setattr(trial, "UPRIGHT_RAD", 4.0)
-    commands_m_s = [0.5 * (-1) ** (k // 12) for k in range(70)]
-    shown = tmp_path / "optimal.json"
-    shown.write_text(json.dumps({"model": "short_rod", "commands_m_s": commands_m_s}))
+    commands_m_s = bang_bang(70)
+    shown = Path(written(tmp_path, {"model": "short_rod", "commands_m_s": commands_m_s}))
     run_dir = tmp_path / "run"
     options = ["--demonstrations", str(shown), "--demonstration-share", "1"]
     options += ["--bring-down-after", "2", "--model", "short_rod", "--seed", "6"]
@@ -226,7 +226,7 @@ def test_a_run_with_demonstrations_plays_them_after_restarts_and_resumes_bit_ide
     memory = DDPG.load_training_state(last).memory
     actions = memory.data[: memory.size, 8]
     for start in (0, 100, 200):
-        np.testing.assert_allclose(actions[start : start + 70], np.array(commands_m_s) / 0.5)
+        np.testing.assert_allclose(actions[start : start + 70], np.array(commands_m_s) / V_MAX_M_S)
     assert_resumes_bit_identically(run_dir, tmp_path, "step-0000300")
 
 
@@ -413,13 +413,12 @@ def test_bad_arguments_are_clear_errors(tmp_path, capsys):
     with pytest.raises(SystemExit):
         train.main(["--restart-anywhere", "0.5", "--link", "can", "--out", str(tmp_path / "z")])
     assert "--restart-anywhere is the twin's alone" in capsys.readouterr().err
-    shown = tmp_path / "optimal.json"
-    shown.write_text('{"model": "short_rod", "commands_m_s": [0.5]}')
+    shown = written(tmp_path, {"model": "short_rod", "commands_m_s": [0.5]})
     for options, message in (
         (["--demonstrations", str(tmp_path / "none.json")], "none.json: no such file"),
-        (["--demonstrations", str(shown)], "is of model 'short_rod', the run's is 'long_rod'"),
+        (["--demonstrations", shown], "is of model 'short_rod', the run's is 'long_rod'"),
         (["--demonstration-share", "1.5"], "demonstration_share must lie in [0, 1], got 1.5"),
-        (["--demonstrations", str(shown), "--link", "can", "--model", "short_rod"], "alone"),
+        (["--demonstrations", shown, "--link", "can", "--model", "short_rod"], "alone"),
         (["--agent", "demonstration_rows=8"], "it needs --demonstrations OPTIMAL_JSON"),
     ):
         with pytest.raises(SystemExit) as exit_:
