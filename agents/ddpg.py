@@ -267,9 +267,18 @@ class DDPG:
             losses += (info["critic_loss"], info["actor_loss"])
         return losses, self.config.updates_per_step
 
-    def save_actor(self, path: str | os.PathLike[str]) -> None:
-        """The actor alone, for `agents.load_actor` (the controller needs nothing else)."""
-        checkpoint.write(path, checkpoint.ACTOR, self.config, self._named("actor"))
+    def actor_snapshot(self) -> np.ndarray:
+        """A copy of the actor's parameters w_p as they stand, for `save_actor` later."""
+        return self.actor.params.numpy().copy()
+
+    def save_actor(self, path: str | os.PathLike[str], snapshot: np.ndarray | None = None) -> None:
+        """The actor alone (or an earlier `actor_snapshot` of it), for `agents.load_actor`
+        (the controller needs nothing else)."""
+        if snapshot is None:
+            tensors = self._named("actor")
+        else:
+            tensors = named_views("actor", self.actor.sizes, snapshot)
+        checkpoint.write(path, checkpoint.ACTOR, self.config, tensors)
 
     def save_agent(self, path: str | os.PathLike[str]) -> None:
         """Actor and critic(s) weights, for `DDPG.load` and `agents.load_actor`."""

@@ -37,7 +37,7 @@ import twin
 from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
-from twin import boxes, demonstration, overrides, recipes
+from twin import boxes, demonstration, overrides, recipes, validation
 from twin.actors import actor_or_run_file, check_fits_the_twin
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
@@ -95,6 +95,8 @@ TRAIN_OPTIONS = {
     "demonstrations": "demonstrations",
     "demonstration_share": "demonstration_share",
     "demonstrations_first": "demonstrations_first",
+    "keep_actor": "keep_actor",
+    "validation_rigs": "validation_rigs",
 }
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
 EPILOG = f"""exit status:
@@ -237,6 +239,23 @@ def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.Arg
         help="begin the run with N of --demonstrations in a row, the twin restarted from "
         "hanging rest after each (on a rig drawn anew with --randomize); their steps are the "
         "run's",
+    )
+    parser.add_argument(
+        "--keep-actor",
+        choices=validation.KEEP_ACTORS,
+        default=defaults.keep_actor,
+        help="the actor.safetensors the run ends with: the last actor (default), or, of the "
+        "actors at the evaluations (--eval-every), the one that swings up fastest on "
+        "--validation-rigs rigs drawn from the run's box (--randomize, else default; a trial "
+        "fails if it does not hold or a safeguard acts), the last then actor-last.safetensors "
+        "(twin.validation)",
+    )
+    parser.add_argument(
+        "--validation-rigs",
+        type=number(int, at_least=1),
+        default=defaults.validation_rigs,
+        metavar="N",
+        help="rigs of --keep-actor validated (default: %(default)s)",
     )
     parser.add_argument(
         "--init-from",
@@ -480,6 +499,15 @@ def main(argv: list[str] | None = None) -> Path:
         f"{out}: swing-up {final['swing_up_time_s']} s, held {final['held']}, "
         f"hard-limit hits {last_minute['hard_limit_hits']}"
     )
+    if "kept_minute" in final:
+        kept = next(t for t in trainer.trials if t["minute"] == final["kept_minute"])
+        score = kept["validation"]
+        print(
+            f"actor.safetensors: the actor of minute {kept['minute']:g} (on the validation "
+            f"rigs: median swing-up {score['median_swing_up_time_s']} s, {score['failed']} of "
+            f"{score['rigs']} failed; its noise-free trial {kept['swing_up_time_s']} s); the "
+            "last is actor-last.safetensors"
+        )
     return out
 
 

@@ -40,6 +40,7 @@ from twin.randomization import RandomizedTwin
 from twin.snapshot import get_env_state, load_state, save_state, set_env_state
 from twin.task import check_share
 from twin.trial import PlantRestarts, run_trial, swing_up_time_s
+from twin.validation import DEFAULT_BOX, Validation, ValidationScore, check_keep_actor
 from twin.x_ref import PracticeSteps
 
 if typing.TYPE_CHECKING:
@@ -48,6 +49,8 @@ if typing.TYPE_CHECKING:
 
 #: The demonstrations' draws: a stream of the run's seed of their own (numpy's spawn key).
 DEMONSTRATION_STREAM = 1
+#: The validation rigs' draws (twin.validation), likewise.
+VALIDATION_STREAM = 2
 
 
 def steps_in(minutes: float, dt_s: float) -> int:
@@ -95,6 +98,11 @@ class TrainConfig:
     demonstration_share: float = 0.5
     #: Demonstrations the run begins with, one after another (twin.demonstration).
     demonstrations_first: int = 0
+    #: The actor.safetensors a run ends with (twin.validation.KEEP_ACTORS): the last actor,
+    #: or, of the actors at the evaluations, the one that did best on ``validation_rigs``
+    #: rigs drawn from the run's box (the last one is then actor-last.safetensors).
+    keep_actor: str = "last"
+    validation_rigs: int = 8
 
     def steps(self, dt_s: float) -> int:
         """The run's training steps at the control period ``dt_s`` (ControlConfig.dt_s)."""
@@ -116,6 +124,9 @@ class TrainConfig:
         check_share("demonstration_share", self.demonstration_share)
         if not self.demonstrations_first >= 0:
             raise ValueError(f"demonstrations_first must be >= 0, got {self.demonstrations_first}")
+        check_keep_actor(self.keep_actor)
+        if not self.validation_rigs >= 1:
+            raise ValueError(f"validation_rigs must be >= 1, got {self.validation_rigs}")
         self.x_ref()  # PracticeSteps refuses a hold <= 0 (x_safe: twin.train, the task)
 
     def x_ref(self) -> float | PracticeSteps:
@@ -328,6 +339,9 @@ class Trainer:
         self.eval_env = twin.make_env(
             self.config.model, config=self.control, time_limit_s=float("inf")
         )
+        self.validation = validation(self.config, self.control)
+        #: The actor kept so far (keep_actor "validated"): its minute, score and snapshot.
+        self.kept: dict | None = None
         self.step = 0
         self.finished = False  # the source's ``finish`` done
         self.history = np.full((self.steps, len(training_log.STEP_SERIES)), np.nan, np.float32)
@@ -364,7 +378,11 @@ class Trainer:
                 self.finished = True
                 self.save_checkpoint(out)
         training_log.write_outputs(out, self)
-        self.agent.save_actor(out / "actor.safetensors")
+        if self.kept is None:
+            self.agent.save_actor(out / "actor.safetensors")
+        else:
+            self.agent.save_actor(out / "actor.safetensors", self.kept["snapshot"])
+            self.agent.save_actor(out / "actor-last.safetensors")
         self.agent.save_agent(out / "agent.safetensors")
 
     def _train(self, out: Path, bar: tqdm) -> Iterator[dict]:
@@ -435,18 +453,25 @@ class Trainer:
         self._updates = 0
 
     def evaluate(self) -> None:
-        """A noise-free trial from hanging rest with the current actor."""
+        """A noise-free trial from hanging rest with the current actor; with validation, its
+        trials on the validation rigs too, and the actor kept if it does best so far."""
         trial = run_trial(self.eval_env, self.agent.act, self.config.eval_seconds)
         swing_up_s, held = swing_up_time_s(trial.t_s, trial.theta_rad)
-        self.trials.append(
-            {
-                "minute": self.step / self.steps_per_minute,
-                "swing_up_time_s": swing_up_s,
-                "held": held,
-                "hard_limit_hit": trial.hard_limit_hit,
-                "series": trial,
-            }
-        )
+        minute = self.step / self.steps_per_minute
+        entry = {
+            "minute": minute,
+            "swing_up_time_s": swing_up_s,
+            "held": held,
+            "hard_limit_hit": trial.hard_limit_hit,
+        }
+        if self.validation is not None:
+            score = self.validation.score(self.agent.act)
+            entry["validation"] = score.to_dict()
+            if self.kept is None or score.at_least_as_good_as(self.kept["score"]):
+                snapshot = self.agent.actor_snapshot()
+                self.kept = {"minute": minute, "score": score, "snapshot": snapshot}
+            entry["kept_minute"] = self.kept["minute"]
+        self.trials.append(entry | {"series": trial})
         if self.minutes:
             self.minutes[-1]["eval"] = {k: v for k, v in self.trials[-1].items() if k != "series"}
 
@@ -463,6 +488,7 @@ class Trainer:
                 "losses": self._losses.tolist(),
                 "updates": self._updates,
                 "history": self.history,
+                "kept": None if self.kept is None else _kept_state(self.kept),
             },
             "source": self.source.get_state(),
         }
@@ -496,6 +522,8 @@ class Trainer:
             ]
             self._losses = np.array(state["losses"])
             self._updates = state["updates"]
+            kept = state.get("kept")  # older runs kept their last actor
+            self.kept = None if kept is None else _kept_from_state(kept)
             self.source.set_state(saved["source"])
         except (KeyError, TypeError, ValueError) as error:
             raise InputError(
@@ -510,6 +538,27 @@ class Trainer:
             **self.source.config_sections(),
         }
         write_text_atomically(out / "config.json", json.dumps(sections, indent=2))
+
+
+def validation(config: TrainConfig, control: ControlConfig) -> Validation | None:
+    """The run's validation rigs (``TrainConfig.keep_actor`` "validated"), drawn by a stream
+    of the run's seed of their own from its box; None if it keeps its last actor."""
+    if config.keep_actor != "validated":
+        return None
+    seed = np.random.SeedSequence(config.seed, spawn_key=(VALIDATION_STREAM,))
+    box = config.randomize or DEFAULT_BOX
+    rigs, seconds = config.validation_rigs, config.eval_seconds
+    return Validation(config.model, control, box, rigs, seconds, seed)
+
+
+def _kept_state(kept: dict) -> dict:
+    times_s = np.array(kept["score"].times_s)
+    return {"minute": kept["minute"], "times_s": times_s, "snapshot": kept["snapshot"]}
+
+
+def _kept_from_state(state: dict) -> dict:
+    score = ValidationScore(tuple(float(t) for t in state["times_s"]))
+    return {"minute": state["minute"], "score": score, "snapshot": state["snapshot"]}
 
 
 def _checkpoint_name(step: int) -> str:

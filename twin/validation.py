@@ -1,0 +1,103 @@
+"""Validation trials: which of a run's actors to keep.
+
+DDPG's actor does not settle: from one evaluation to the next a short-rod agent of
+``fast_tracking`` swings up in 1.1 s, then in 1.7 s, then in 1.1 s again (README, "Keeping the
+validated actor"), so the actor a run ends with is a draw among them. With
+``TrainConfig.keep_actor = "validated"`` the run keeps, of its actors at the evaluations, the
+one that does best on a few validation rigs: each a noise-free trial from hanging rest, as the
+study's, on a rig drawn from the run's box (its ``randomize``, else ``default``) by a stream of
+the run's seed of its own, the same rigs at every evaluation. The rigs are not the nominal model,
+so the study's trial on it stays a test the choice has not seen.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import twin
+from twin import boxes
+from twin.config import ControlConfig
+from twin.trial import Policy, run_trial, swing_up_time_s
+
+#: What a run keeps as its actor.safetensors: the last actor, or the validated one.
+KEEP_ACTORS = ("last", "validated")
+#: The box validation rigs are drawn from when the run draws none (TrainConfig.randomize).
+DEFAULT_BOX = "default"
+
+
+@dataclass(frozen=True)
+class ValidationScore:
+    """The trials of one actor: per rig its swing-up time, inf if it failed (not held, or a
+    safeguard acted: issue 13 asks for both); their median, and how many failed."""
+
+    times_s: tuple[float, ...]
+
+    @property
+    def median_s(self) -> float:
+        return float(np.median(self.times_s))
+
+    @property
+    def failed(self) -> int:
+        return sum(math.isinf(t) for t in self.times_s)
+
+    def at_least_as_good_as(self, other: ValidationScore) -> bool:
+        """A lower median, or as low with no more failures (a later actor wins a tie)."""
+        return (self.median_s, self.failed) <= (other.median_s, other.failed)
+
+    def to_dict(self) -> dict:
+        median = self.median_s
+        return {
+            "median_swing_up_time_s": None if math.isinf(median) else median,
+            "failed": self.failed,
+            "rigs": len(self.times_s),
+        }
+
+
+class Validation:
+    """``rigs`` rigs around ``model`` drawn from the box named ``box`` by ``seed``, and the
+    trials of ``seconds`` that score an actor on them."""
+
+    def __init__(
+        self,
+        model: str | Path,
+        control: ControlConfig,
+        box: str,
+        rigs: int,
+        seconds: float,
+        seed: np.random.SeedSequence,
+    ):
+        if not rigs >= 1:
+            raise ValueError(f"validation needs at least 1 rig, got {rigs}")
+        rng = np.random.default_rng(seed)
+        drawn = [boxes.draw(boxes.box(box), model, rng) for _ in range(rigs)]
+        self.envs = [
+            twin.make_env(
+                model,
+                config=control,
+                time_limit_s=float("inf"),
+                model_params=boxes.variant_params(model, values),
+            )
+            for values in drawn
+        ]
+        self.seconds = seconds
+
+    def score(self, policy: Policy) -> ValidationScore:
+        """The trials of ``policy`` on every rig."""
+        return ValidationScore(tuple(self._time_s(env, policy) for env in self.envs))
+
+    def _time_s(self, env, policy: Policy) -> float:
+        trial = run_trial(env, policy, self.seconds)
+        swing_up_s, held = swing_up_time_s(trial.t_s, trial.theta_rad)
+        if not held or trial.hard_limit_hit or np.any(trial.safeguard != 0):
+            return math.inf
+        return swing_up_s
+
+
+def check_keep_actor(keep_actor: str) -> None:
+    """ValueError unless ``keep_actor`` is one of KEEP_ACTORS."""
+    if keep_actor not in KEEP_ACTORS:
+        raise ValueError(f"keep_actor must be one of {', '.join(KEEP_ACTORS)}, got {keep_actor!r}")
