@@ -1,0 +1,156 @@
+"""Validation trials and the actor a run keeps by them (twin.validation, --keep-actor)."""
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from safetensors.numpy import load_file
+
+import twin
+from agents.config import DDPGConfig
+from agents.ddpg import DDPG
+from agents.dense import named_views
+from eval.reference import REFERENCE_CONTROLLERS
+from tests.test_train import SHORT, assert_resumes_bit_identically
+from twin import train
+from twin.config import ControlConfig
+from twin.trainer import DirectSource, TrainConfig, Trainer
+from twin.validation import Validation, ValidationScore
+
+INF = math.inf
+
+
+def test_a_score_is_the_median_of_its_times_a_failure_counting_as_never():
+    score = ValidationScore((1.2, INF, 1.0, 1.6, INF))
+    assert score.median_s == 1.6 and score.failed == 2
+    assert score.to_dict() == {"median_swing_up_time_s": 1.6, "failed": 2, "rigs": 5}
+    most_failed = ValidationScore((1.0, INF, INF))
+    assert math.isinf(most_failed.median_s)
+    assert most_failed.to_dict()["median_swing_up_time_s"] is None
+
+
+@pytest.mark.parametrize(
+    ("times_s", "than_s", "expected"),
+    [
+        ((1.1, 1.2, 1.3), (1.6, 1.6, 1.6), True),  # a lower median
+        ((1.6, 1.6, 1.6), (1.1, 1.2, 1.3), False),
+        ((1.0, 1.2, INF), (1.1, 1.2, 1.3), False),  # as low a median, one failure more
+        ((1.1, 1.2, 1.3), (1.0, 1.2, INF), True),
+        ((1.0, 1.2, 1.4), (1.1, 1.2, 1.3), True),  # a tie: the later actor wins it
+        ((INF, INF, 1.0), (INF, INF, INF), True),  # all but one failed beats all failed
+    ],
+)
+def test_scores_compare_by_median_then_failures(times_s, than_s, expected):
+    assert ValidationScore(times_s).at_least_as_good_as(ValidationScore(than_s)) is expected
+
+
+def reference_validation(seed: int, rigs: int = 2) -> Validation:
+    control = ControlConfig(observation="report")
+    return Validation("short_rod", control, "default", rigs, 15.0, np.random.SeedSequence(seed))
+
+
+def test_validation_rigs_are_the_boxs_draws_of_the_seed_and_not_the_model():
+    def masses(validation):
+        return [float(env.physics.model.body_mass.sum()) for env in validation.envs]
+
+    first, again, other = (reference_validation(s, 3) for s in (5, 5, 6))
+    nominal = float(twin.make_env("short_rod").physics.model.body_mass.sum())
+    assert masses(first) == masses(again) != masses(other)
+    assert len(set(masses(first))) == 3 and nominal not in masses(first)
+
+
+def test_the_reference_swings_up_on_every_rig_and_doing_nothing_fails_on_all():
+    validation = reference_validation(5)
+    reference = REFERENCE_CONTROLLERS["energy_lqr"]("short_rod")
+    swung = validation.score(reference)
+    assert swung.failed == 0 and all(1.0 < t < 4.0 for t in swung.times_s)
+    assert validation.score(reference) == swung  # noise-free trials: the same again
+    idle = validation.score(lambda features: np.zeros(1))
+    assert idle.failed == 2
+
+
+def test_a_trial_in_which_a_safeguard_acts_fails():
+    """Always full speed to one side: the position safeguard acts, and the pole never rises."""
+    validation = reference_validation(5, 1)
+    assert validation.score(lambda features: np.ones(1)).times_s == (INF,)
+
+
+def test_a_validated_run_keeps_the_actor_that_scored_best_and_the_last_beside_it(
+    tmp_path, monkeypatch
+):
+    """Five evaluations scripted to score 2, 1.5, 1.5, 1.5 with a failure, and 3 s: the third
+    (1.5 s, a tie won by the later; the fourth has a failure more) is kept, its weights
+    actor.safetensors."""
+    config = TrainConfig(
+        model="short_rod",
+        minutes=0.1,
+        eval_every_minutes=0.02,
+        eval_seconds=1.0,
+        checkpoint_every_minutes=0.1,
+        keep_actor="validated",
+        validation_rigs=1,
+    )
+    agent = DDPG(DDPGConfig(batch_size=8, total_steps=300))
+    trainer = Trainer(DirectSource(config, agent, ControlConfig()))
+    scripted = iter([(2.0, 2.0, 2.0), (1.5,) * 3, (1.5,) * 3, (1.5, INF, 1.2), (3.0,) * 3])
+    snapshots = []
+
+    def score(policy):
+        snapshots.append(agent.actor_snapshot())
+        return ValidationScore(next(scripted))
+
+    monkeypatch.setattr(trainer.validation, "score", score)
+    trainer.run(tmp_path, progress=False)
+    kept = [t["kept_minute"] for t in trainer.trials]
+    assert kept == pytest.approx([0.02, 0.04, 0.06, 0.06, 0.06])
+    assert not np.array_equal(snapshots[2], snapshots[4])
+    sizes = agent.actor.sizes
+    for name, snapshot in (("actor", snapshots[2]), ("actor-last", snapshots[4])):
+        found = load_file(tmp_path / f"{name}.safetensors")
+        for key, want in named_views("actor", sizes, snapshot).items():
+            np.testing.assert_array_equal(found[key], want, err_msg=f"{name} {key}")
+    (line,) = [json.loads(text) for text in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert line["eval"]["validation"] == {"median_swing_up_time_s": 3.0, "failed": 0, "rigs": 3}
+    assert line["eval"]["kept_minute"] == pytest.approx(0.06)
+
+
+def test_a_validated_run_resumes_bit_identically_and_keeps_the_same_actor(tmp_path):
+    run_dir = tmp_path / "run"
+    options = ["--keep-actor", "validated", "--validation-rigs", "1", "--model", "short_rod"]
+    train.main(["--out", str(run_dir), "--seed", "4", *SHORT, *options])
+    saved = json.loads((run_dir / "config.json").read_text())["train"]
+    assert saved["keep_actor"] == "validated" and saved["validation_rigs"] == 1
+    assert_resumes_bit_identically(run_dir, tmp_path, "step-0000300")
+    resumed = tmp_path / "resumed"
+    for name in ("actor.safetensors", "actor-last.safetensors"):
+        expected, found = load_file(run_dir / name), load_file(resumed / name)
+        for key in expected:
+            np.testing.assert_array_equal(found[key], expected[key], err_msg=f"{name} {key}")
+
+
+def test_a_run_that_keeps_its_last_actor_writes_no_actor_last(tmp_path):
+    train.main(["--out", str(tmp_path), "--model", "short_rod", *SHORT])
+    assert not (tmp_path / "actor-last.safetensors").exists()
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--keep-actor", "best"], "argument --keep-actor: invalid choice: 'best'"),
+        (["--validation-rigs", "0"], "argument --validation-rigs"),
+    ],
+)
+def test_bad_validation_options_are_one_line_errors(options, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        train.main([*options, "--out", str(tmp_path / "z"), *SHORT])
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "z").exists()
+
+
+def test_the_config_refuses_an_unknown_choice_and_no_rigs():
+    with pytest.raises(ValueError, match="keep_actor must be one of last, validated"):
+        TrainConfig(keep_actor="best")
+    with pytest.raises(ValueError, match="validation_rigs must be >= 1"):
+        dataclasses.replace(TrainConfig(), validation_rigs=0)
