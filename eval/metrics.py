@@ -16,7 +16,12 @@ x_ref is the trial's own series (``Trial.x_ref_m``: a constant, or a schedule's 
   π/4, region A's band) of upright, where the swing-up's pumping ends and its catch begins
   (None if it never got there); ``half_swings_to_region_a``: the pole's swings until then,
   the reversals of its direction of travel plus one for the swing that reaches the band
-  (None likewise). The swing-up time less ``region_a_time_s`` is the catch's.
+  (None likewise). The swing-up time less ``region_a_time_s`` is the catch's, if the swing
+  that reached A had the energy to stay up.
+- ``half_swings_to_swing_up``: the pole's swings, counted so, until the swing-up (None without
+  one): as many as to region A if the swing that reached it was caught; more if it turned back
+  short of upright, or passed over, and the pole came round again (the short-rod agents' lost
+  half-second, README "Where the swing-up time goes").
 - ``x_ref_steps``: per step of x_ref during the trial (a change of its value, at t_s), over
   the stretch until the next step or the trial's end: ``from_m``, ``to_m``;
   ``settling_time_s``, the time after the step from which |x − x_ref| ≤ 1 cm to the
@@ -69,7 +74,7 @@ def trial_metrics(trial: Trial) -> dict:
             for r in Region
         },
         "x_ref_steps": x_ref_steps(trial),
-        **pumping(trial),
+        **pumping(trial, swing_up_s),
     }
     if swing_up_s is None:
         return metrics
@@ -86,16 +91,26 @@ def trial_metrics(trial: Trial) -> dict:
     return metrics
 
 
-def pumping(trial: Trial) -> dict:
-    """``region_a_time_s`` and ``half_swings_to_region_a`` of ``trial`` (defined above)."""
+def pumping(trial: Trial, swing_up_s: float | None) -> dict:
+    """``region_a_time_s``, ``half_swings_to_region_a`` and ``half_swings_to_swing_up`` of
+    ``trial``, whose swing-up is at ``swing_up_s`` (defined above)."""
+    metrics = {"region_a_time_s": None, "half_swings_to_region_a": None}
     in_a = np.flatnonzero(np.abs(trial.theta_rad) <= REGION_A_RAD)
-    if not len(in_a):
-        return {"region_a_time_s": None, "half_swings_to_region_a": None}
-    # The angle from hanging, which does not wrap before the pole reaches the band.
-    from_hanging_rad = np.remainder(trial.theta_rad[: in_a[0] + 1], 2 * np.pi) - np.pi
-    travel = np.sign(np.diff(from_hanging_rad))
-    reversals = int(np.count_nonzero(np.diff(travel[travel != 0])))
-    return {"region_a_time_s": float(trial.t_s[in_a[0]]), "half_swings_to_region_a": reversals + 1}
+    if len(in_a):
+        metrics["region_a_time_s"] = float(trial.t_s[in_a[0]])
+        metrics["half_swings_to_region_a"] = half_swings(trial.theta_rad[: in_a[0] + 1])
+    metrics["half_swings_to_swing_up"] = None
+    if swing_up_s is not None:
+        up = int(np.searchsorted(trial.t_s, swing_up_s))
+        metrics["half_swings_to_swing_up"] = half_swings(trial.theta_rad[: up + 1])
+    return metrics
+
+
+def half_swings(theta_rad: np.ndarray) -> int:
+    """The pole's swings in the wrapped angles ``theta_rad``: the reversals of its travel
+    (unwrapped, so that passing through hanging or upright is no reversal), plus one."""
+    travel = np.sign(np.diff(np.unwrap(theta_rad)))
+    return int(np.count_nonzero(np.diff(travel[travel != 0]))) + 1
 
 
 def x_ref_steps(trial: Trial) -> list[dict]:

@@ -43,7 +43,7 @@ from scipy import optimize
 from tqdm import tqdm
 
 import twin
-from eval.metrics import REGION_A_RAD, pumping, trial_metrics
+from eval.metrics import REGION_A_RAD, trial_metrics
 from eval.reference import REFERENCE_CONTROLLERS
 from eval.rollout import write_rollout
 from twin.cli import InputError, command_line, user_errors_reported
@@ -329,7 +329,7 @@ def optimum_metrics(optimum: Optimum, trial: Trial) -> dict:
         "upright_band_time_s": float(t_s[outside_band[-1] + 1]),
         "peak_abs_x_m": float(np.max(np.abs(z[:, 0]))),
         "peak_abs_omega_rad_s": float(np.max(np.abs(z[:, 3]))),
-        "replay": trial_metrics(trial) | pumping(trial),
+        "replay": trial_metrics(trial),
     }
 
 

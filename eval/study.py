@@ -17,11 +17,12 @@ Besides the trainer's own final trial, the study reruns each finished agent's fi
 ``--eval-seconds``: once with the safeguards and once without them (the hard limit stays;
 ``eval.rollout``), and keeps both trials' metrics (``eval.metrics``). The table adds, per model,
 the median time to region A (|θ| ≤ π/4) and the half-swings the pole took to get there (where
-the swing-up's pumping ends and its catch begins), the median safeguard activations (position /
-ω) in the final trial and the share of agents that used none, the median RMS x error over the
-upright stretch, how many agents' carts stayed within ±1 cm of x_ref from at most 4 s after
-their swing-up on and the median of that time, and how many agents held the pole without the
-safeguards: does a controller need them? To train without them, pass
+the swing-up's pumping ends and its catch begins, if that swing had the energy to stay up) and
+to its swing-up ("to up": more, if the swing into A turned back short of upright), the median
+safeguard activations (position / ω) in the final trial and the share of agents that used none,
+the median RMS x error over the upright stretch, how many agents' carts stayed within ±1 cm of
+x_ref from at most 4 s after their swing-up on and the median of that time, and how many agents
+held the pole without the safeguards: does a controller need them? To train without them, pass
 ``--train-arg=--control=safeguards=false``. A third rerun steps x_ref by 0.1 m (``X_REF_STEP``,
 12 s into a 20 s trial, with the safeguards): the table counts the agents whose step settled to
 ±1 cm within 3 s with the pole kept up, and gives the median settling time of those whose step
@@ -171,11 +172,12 @@ def _median(values: list) -> float | None:
 def success_table(agents: list[dict]) -> list[dict]:
     """Per model: successes and the median swing-up of the trainer's final trials; from the
     study's reruns of the final actors (``final_trials``) the median time to region A and
-    half-swings until then (the pumping, eval.metrics), the median safeguard activations,
-    the share of agents that used none, the median RMS x error, the agents at x_ref within
-    ``X_REF_REACHED_S`` of their swing-up and the median time from swing-up to x_ref, and the
-    agents that held without the safeguards; from the x_ref step trials, the agents that
-    followed the step and the median settling time of those whose step settled."""
+    half-swings until then (the pumping, eval.metrics) and until the swing-up, the median
+    safeguard activations, the share of agents that used none, the median RMS x error, the
+    agents at x_ref within ``X_REF_REACHED_S`` of their swing-up and the median time from
+    swing-up to x_ref, and the agents that held without the safeguards; from the x_ref step
+    trials, the agents that followed the step and the median settling time of those whose step
+    settled."""
     table = []
     for model in dict.fromkeys(a["model"] for a in agents):
         runs = [a for a in agents if a["model"] == model]
@@ -198,6 +200,9 @@ def success_table(agents: list[dict]) -> list[dict]:
                 "median_region_a_time_s": _median([f["region_a_time_s"] for f in finals]),
                 "median_half_swings_to_region_a": _median(
                     [f["half_swings_to_region_a"] for f in finals]
+                ),
+                "median_half_swings_to_swing_up": _median(
+                    [f["half_swings_to_swing_up"] for f in finals]
                 ),
                 "median_safeguard_activations": {k: _median(v) for k, v in activations.items()},
                 "share_without_safeguard_use": unguarded / len(runs),
@@ -244,6 +249,7 @@ _COLUMNS = (
     ("swing-up [s]", lambda row: _or_dash(row["median_swing_up_time_s"])),
     ("to A [s]", lambda row: _or_dash(row["median_region_a_time_s"])),
     ("half-swings", lambda row: _or_dash(row["median_half_swings_to_region_a"], digits=1)),
+    ("to up", lambda row: _or_dash(row["median_half_swings_to_swing_up"], digits=1)),
     (
         "guard x/ω",
         lambda row: "/".join(
@@ -358,9 +364,10 @@ def main(argv: list[str] | None = None) -> dict:
         write_text_atomically(args.out / "study.json", json.dumps(study, indent=1))
         plot_convergence(agents, args.out / "convergence.png")
     print(table_text(study["table"]))
-    print("medians over each model's agents; to A, half-swings, guard x/ω, RMS x, to x_ref: the")
-    print("final actor's trial (to A: its first instant within π/4 of upright, where the catch")
-    print("begins; half-swings: the pole's swings until then);")
+    print("medians over each model's agents; to A, half-swings, to up, guard x/ω, RMS x, to")
+    print("x_ref: the final actor's trial (to A: its first instant within π/4 of upright, where")
+    print("the catch begins; half-swings: the pole's swings until then; to up: until the")
+    print("swing-up, more if the swing into A fell back);")
     reached, settled = f"{X_REF_REACHED_S:g} s", f"{X_REF_STEP_SETTLED_S:g} s"
     print(f"x_ref ≤{reached}: agents within ±1 cm of x_ref from at most {reached} after the")
     print(f"swing-up on; to x_ref: from the swing-up; step ≤{settled}: agents whose 0.1 m x_ref")

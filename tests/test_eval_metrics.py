@@ -109,5 +109,30 @@ def test_the_pumping_ends_at_region_a_after_counted_half_swings():
     entered_s = 3.2 + 0.5 * (3 * np.pi / 4) / np.pi  # 3.575 s, on the 20 ms grid: 3.58 s
     assert m["region_a_time_s"] == pytest.approx(np.ceil(entered_s / DT_S) * DT_S)
     assert m["half_swings_to_region_a"] == 4
+    assert m["half_swings_to_swing_up"] == 4  # the fourth stays up
     still = trial_metrics(make_trial(np.full(100, np.pi), np.zeros(100)))
     assert still["region_a_time_s"] is still["half_swings_to_region_a"] is None
+
+
+def from_hanging_trial(knots_s, from_hanging_rad, seconds):
+    """A trial whose pole's angle from hanging runs through the knots, then stays."""
+    t = np.arange(round(seconds / DT_S) + 1) * DT_S
+    theta = np.remainder(np.interp(t, knots_s, from_hanging_rad), 2 * np.pi) - np.pi
+    return trial_metrics(make_trial(theta, np.zeros(len(t))))
+
+
+def test_a_swing_into_region_a_that_is_caught_ends_the_half_swings_to_the_swing_up():
+    """Three half-swings, the third up to upright (π from hanging), held there."""
+    m = from_hanging_trial([0.0, 0.3, 0.6, 1.0, 20.0], [0.0, 1.0, -2.0, np.pi, np.pi], 15.0)
+    assert m["held"] and m["half_swings_to_region_a"] == m["half_swings_to_swing_up"] == 3
+
+
+def test_a_swing_into_region_a_that_falls_back_costs_half_swings_to_the_swing_up():
+    """The third half-swing turns back 0.6 rad short of upright (inside region A), the pole
+    falls back through hanging and on round to upright from the other side: one half-swing
+    more (no reversal where it passes through hanging)."""
+    knots_s = [0.0, 0.3, 0.6, 1.0, 1.6, 20.0]
+    from_hanging = [0.0, 1.0, -2.0, np.pi - 0.6, -np.pi, -np.pi]
+    m = from_hanging_trial(knots_s, from_hanging, 15.0)
+    assert m["held"] and m["half_swings_to_region_a"] == 3
+    assert m["half_swings_to_swing_up"] == 4

@@ -14,13 +14,15 @@ from twin.trainer import TrainConfig
 
 
 def final(position=0, angular_speed=0, rms=None, to_x_ref=None, held=True, swing_up=2.0, pump=None):
-    """A final trial's metrics; ``pump``: (region_a_time_s, half_swings_to_region_a)."""
-    region_a_s, half_swings = pump or (None, None)
+    """A final trial's metrics; ``pump``: (region_a_time_s, half_swings_to_region_a,
+    half_swings_to_swing_up)."""
+    region_a_s, half_swings, to_up = pump or (None, None, None)
     return {
         "held": held,
         "swing_up_time_s": swing_up,
         "region_a_time_s": region_a_s,
         "half_swings_to_region_a": half_swings,
+        "half_swings_to_swing_up": to_up,
         "safeguards": {
             "position": {"activations": position, "active_s": 0.1 * position},
             "angular_speed": {"activations": angular_speed, "active_s": 0.0},
@@ -47,16 +49,21 @@ def agent(model, swing_up, held, trial, unguarded, x_ref_step):
 
 AGENTS = [
     agent(
-        "long_rod", 3.0, True, final(1, 0, 0.01, 9.0, pump=(2.5, 5)), final(held=False), step(2.5)
+        "long_rod",
+        3.0,
+        True,
+        final(1, 0, 0.01, 9.0, pump=(2.5, 5, 5)),
+        final(held=False),
+        step(2.5),
     ),
     agent(
-        "long_rod", 5.0, True, final(0, 0, 0.03, 4.5, pump=(2.0, 4)), final(held=True), step(3.5)
+        "long_rod", 5.0, True, final(0, 0, 0.03, 4.5, pump=(2.0, 4, 6)), final(held=True), step(3.5)
     ),
     agent(
         "long_rod",
         9.0,
         False,
-        final(3, 2, 0.06, pump=(3.1, 6)),
+        final(3, 2, 0.06, pump=(3.1, 6, 7)),
         final(held=False),
         step(1.0, False),
     ),
@@ -74,6 +81,7 @@ def test_the_table_has_medians_of_guards_tracking_and_the_unguarded_trials():
         "median_swing_up_time_s": 4.0,  # of the held ones
         "median_region_a_time_s": 2.5,  # of all that got there
         "median_half_swings_to_region_a": 5.0,
+        "median_half_swings_to_swing_up": 6.0,  # the second agent's swing into A fell back
         "median_safeguard_activations": {"position": 1.0, "angular_speed": 0.0},
         "share_without_safeguard_use": pytest.approx(1 / 3),
         "median_rms_x_error_m": 0.03,
@@ -85,7 +93,10 @@ def test_the_table_has_medians_of_guards_tracking_and_the_unguarded_trials():
     }
     assert short_rod["median_swing_up_time_s"] is None
     assert (
-        short_rod["median_region_a_time_s"] is short_rod["median_half_swings_to_region_a"] is None
+        short_rod["median_region_a_time_s"]
+        is short_rod["median_half_swings_to_region_a"]
+        is short_rod["median_half_swings_to_swing_up"]
+        is None
     )
     assert short_rod["median_rms_x_error_m"] is None
     assert short_rod["median_time_to_x_ref_after_swing_up_s"] is None and not short_rod["at_x_ref"]
@@ -102,21 +113,34 @@ def test_a_step_trial_that_ended_before_its_step_is_a_step_not_followed():
 def test_the_printed_table_has_a_column_per_figure():
     header, long_rod, short_rod = study.table_text(study.success_table(AGENTS)).splitlines()
     assert header.split("  ")[0].strip() == "model"
-    for name in ("swing-up [s]", "to A [s]", "half-swings", "guard x/ω", "guard-free"):
+    for name in ("swing-up [s]", "to A [s]", "half-swings", "to up", "guard x/ω", "guard-free"):
         assert name in header
     for name in ("RMS x [cm]", "to x_ref [s]"):
         assert name in header
     for name in ("x_ref ≤4 s", "step ≤3 s", "step [s]"):
         assert name in header
-    assert long_rod.split()[:7] == ["long_rod", "3", "3", "2", "4.00", "2.50", "5.0"]
-    assert long_rod.split()[7:] == ["1.0/0.0", "33%", "3.0"] + [
+    assert long_rod.split()[:8] == ["long_rod", "3", "3", "2", "4.00", "2.50", "5.0", "6.0"]
+    assert long_rod.split()[8:] == ["1.0/0.0", "33%", "3.0"] + [
         "1",
         "4.75",
         "1",
         "1",
         "2.50",
     ]
-    assert short_rod.split()[4:] == ["-", "-", "-", "2.0/1.0", "0%", "-", "0", "-", "0", "0", "-"]
+    assert short_rod.split()[4:] == [
+        "-",
+        "-",
+        "-",
+        "-",
+        "2.0/1.0",
+        "0%",
+        "-",
+        "0",
+        "-",
+        "0",
+        "0",
+        "-",
+    ]
     assert len({len(line) for line in (header, long_rod, short_rod)}) == 1  # aligned
 
 
