@@ -17,7 +17,9 @@ the control framework (``twin.ControlConfig``: a reward option of ``twin.reward.
 ``safeguards=false``, a threshold). ``--config RECIPE`` takes the run's defaults from a named
 recipe or a recipe file (twin.recipes). ``--demonstrations OPTIMAL_JSON`` plays eval.optimal's
 time-optimal swing-up in place of the agent after a share of the restarts from hanging rest,
-for the agent to learn from (twin.demonstration).
+for the agent to learn from (twin.demonstration). ``--keep-actor validated`` ends the run with
+the actor, of those at its evaluations, that swings up fastest on validation rigs drawn from its
+box, the last one beside it (twin.validation).
 
 Departure from the rig, on by default (``--bring-down-after 0`` turns it off): once the pole
 has been upright for 20 s, the twin is reset to hanging rest, as a teacher would bring the
