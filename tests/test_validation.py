@@ -116,10 +116,13 @@ def test_a_validated_run_keeps_the_actor_that_scored_best_and_the_last_beside_it
     assert line["eval"]["kept_minute"] == pytest.approx(0.06)
 
 
-def test_a_validated_run_resumes_bit_identically_and_keeps_the_same_actor(tmp_path):
+def test_a_validated_run_resumes_bit_identically_and_keeps_the_same_actor(tmp_path, capsys):
     run_dir = tmp_path / "run"
     options = ["--keep-actor", "validated", "--validation-rigs", "1", "--model", "short_rod"]
     train.main(["--out", str(run_dir), "--seed", "4", *SHORT, *options])
+    said = capsys.readouterr().out
+    assert "actor.safetensors: the actor of minute " in said
+    assert "the last is actor-last.safetensors" in said
     saved = json.loads((run_dir / "config.json").read_text())["train"]
     assert saved["keep_actor"] == "validated" and saved["validation_rigs"] == 1
     assert_resumes_bit_identically(run_dir, tmp_path, "step-0000300")
