@@ -8,25 +8,26 @@ processes, or with ``--backend ray`` as Ray tasks of one core each, on this mach
 (``--address``, eval.cluster; the runs' folders are then on the machines that ran them: an
 ``--out`` they share lets a study resume anywhere). A stopped study resumes: finished runs are
 kept, interrupted ones continue from their last checkpoint. Writes ``study.json`` (per agent:
-the final noise-free trial's swing-up time and whether it held, and the mean reward per
-simulated minute), the figure ``convergence.png`` (mean reward per minute with a ±1 std band,
-one panel per rod, like the report's Fig. convergence), and prints a table of successes.
+the swing-up time of its final actor, ``actor.safetensors``, in a noise-free trial and whether
+it held, and the mean reward per simulated minute), the figure ``convergence.png`` (mean reward
+per minute with a ±1 std band, one panel per rod, like the report's Fig. convergence), and
+prints a table of successes.
 
-Besides the trainer's own final trial, the study reruns each finished agent's final actor
-(``actor.safetensors``) from hanging rest twice, with the run's ControlConfig and
-``--eval-seconds``: once with the safeguards and once without them (the hard limit stays;
-``eval.rollout``), and keeps both trials' metrics (``eval.metrics``). The table adds, per model,
-the median time to region A (|θ| ≤ π/4) and the half-swings the pole took to get there (where
-the swing-up's pumping ends and its catch begins, if that swing had the energy to stay up) and
-to its swing-up ("to up": more, if the swing into A turned back short of upright), the median
-safeguard activations (position / ω) in the final trial and the share of agents that used none,
-the median RMS x error over the upright stretch, how many agents' carts stayed within ±1 cm of
-x_ref from at most 4 s after their swing-up on and the median of that time, and how many agents
-held the pole without the safeguards: does a controller need them? To train without them, pass
-``--train-arg=--control=safeguards=false``. A third rerun steps x_ref by 0.1 m (``X_REF_STEP``,
-12 s into a 20 s trial, with the safeguards): the table counts the agents whose step settled to
-±1 cm within 3 s with the pole kept up, and gives the median settling time of those whose step
-settled at all.
+The study reruns each finished agent's final actor (``actor.safetensors``; of a run's last
+actor, the same trial as the trainer's own final one) from hanging rest twice, with the run's
+ControlConfig and ``--eval-seconds``: once with the safeguards and once without them (the hard
+limit stays; ``eval.rollout``), and keeps both trials' metrics (``eval.metrics``). The table
+adds, per model, the median time to region A (|θ| ≤ π/4) and the half-swings the pole took to
+get there (where the swing-up's pumping ends and its catch begins, if that swing had the energy
+to stay up) and to its swing-up ("to up": more, if the swing into A turned back short of
+upright), the median safeguard activations (position / ω) in the final trial and the share of
+agents that used none, the median RMS x error over the upright stretch, how many agents' carts
+stayed within ±1 cm of x_ref from at most 4 s after their swing-up on and the median of that
+time, and how many agents held the pole without the safeguards: does a controller need them? To
+train without them, pass ``--train-arg=--control=safeguards=false``. A third rerun steps x_ref
+by 0.1 m (``X_REF_STEP``, 12 s into a 20 s trial, with the safeguards): the table counts the
+agents whose step settled to ±1 cm within 3 s with the pole kept up, and gives the median
+settling time of those whose step settled at all.
 """
 
 from __future__ import annotations
@@ -146,20 +147,23 @@ def final_trials(run: Path, seconds: float | None = None) -> dict:
 
 
 def summarise(run: Path) -> dict:
+    """What the study keeps of a finished run: the swing-up and hold of its final actor
+    (``actor.safetensors``: the last, or the validated one of ``--keep-actor validated``) in
+    the final trial, the per-minute figures and trials of its training, and ``final_trials``."""
     lines = [json.loads(text) for text in (run / "metrics.jsonl").read_text().splitlines()]
     config = json.loads((run / "config.json").read_text())
-    final = lines[-1]["eval"]
+    trials = final_trials(run)
     return {
         "run": run.name,
         "model": config["train"]["model"],
         "seed": config["train"]["seed"],
-        "swing_up_time_s": final["swing_up_time_s"],
-        "held": final["held"],
+        "swing_up_time_s": trials["final_trial"]["swing_up_time_s"],
+        "held": trials["final_trial"]["held"],
         "hard_limit_hits": lines[-1]["hard_limit_hits"],
         "minutes": [line["minute"] for line in lines],
         "mean_reward": [line["mean_reward"] for line in lines],
         "trials": [line["eval"] for line in lines if "eval" in line],
-        **final_trials(run),
+        **trials,
     }
 
 
@@ -170,7 +174,7 @@ def _median(values: list) -> float | None:
 
 
 def success_table(agents: list[dict]) -> list[dict]:
-    """Per model: successes and the median swing-up of the trainer's final trials; from the
+    """Per model: successes and the median swing-up of the final actors' final trials; from the
     study's reruns of the final actors (``final_trials``) the median time to region A and
     half-swings until then (the pumping, eval.metrics) and until the swing-up, the median
     safeguard activations, the share of agents that used none, the median RMS x error, the

@@ -3,6 +3,7 @@ the reruns of a final actor with and without the safeguards."""
 
 import dataclasses
 import json
+from pathlib import Path
 
 import pytest
 
@@ -144,10 +145,11 @@ def test_the_printed_table_has_a_column_per_figure():
     assert len({len(line) for line in (header, long_rod, short_rod)}) == 1  # aligned
 
 
-def test_a_final_actor_is_rerun_with_and_without_the_safeguards(tmp_path):
+def untrained_run(tmp_path) -> Path:
+    """A run folder whose actor is untrained: it drives into a safeguard."""
     run = tmp_path / "long_rod-seed0"
     run.mkdir()
-    agent = DDPG(DDPGConfig(seed=4))  # an untrained actor that drives into a safeguard
+    agent = DDPG(DDPGConfig(seed=4))
     agent.save_actor(run / "actor.safetensors")
     config = {
         "train": dataclasses.asdict(TrainConfig(eval_seconds=2.0)),
@@ -155,7 +157,11 @@ def test_a_final_actor_is_rerun_with_and_without_the_safeguards(tmp_path):
         "control": dataclasses.asdict(ControlConfig(reward="guarded")),
     }
     (run / "config.json").write_text(json.dumps(config))
-    trials = study.final_trials(run)
+    return run
+
+
+def test_a_final_actor_is_rerun_with_and_without_the_safeguards(tmp_path):
+    trials = study.final_trials(untrained_run(tmp_path))
     guarded, unguarded = trials["final_trial"], trials["final_trial_without_safeguards"]
     assert guarded["seconds"] == pytest.approx(2.0)
     assert guarded["safeguards"]["position"]["activations"] == 1
@@ -165,6 +171,18 @@ def test_a_final_actor_is_rerun_with_and_without_the_safeguards(tmp_path):
     x_ref_step = trials["x_ref_step"]
     assert (x_ref_step["t_s"], x_ref_step["to_m"]) == (12.0, 0.1)
     assert x_ref_step["settling_time_s"] is None  # an untrained actor follows no step
+
+
+def test_an_agent_is_judged_by_its_final_actor_not_by_the_trainers_last_trial(tmp_path):
+    """With --keep-actor validated actor.safetensors need not be the actor of the trainer's
+    last trial: here that trial swung up in 1.1 s, the saved actor is untrained."""
+    run = untrained_run(tmp_path)
+    line = {"minute": 1.0, "mean_reward": -0.1, "hard_limit_hits": 0}
+    line["eval"] = {"minute": 1.0, "swing_up_time_s": 1.1, "held": True, "kept_minute": 0.5}
+    (run / "metrics.jsonl").write_text(json.dumps(line) + "\n")
+    summary = study.summarise(run)
+    assert summary["swing_up_time_s"] is None and summary["held"] is False
+    assert summary["trials"] == [line["eval"]]
 
 
 def test_first_seed_moves_the_agents_seeds(tmp_path):
