@@ -17,7 +17,7 @@ from tests.test_train import SHORT, assert_resumes_bit_identically
 from twin import train
 from twin.config import ControlConfig
 from twin.trainer import DirectSource, TrainConfig, Trainer
-from twin.validation import Validation, ValidationScore
+from twin.validation import MODEL, Validation, ValidationScore
 
 INF = math.inf
 
@@ -69,6 +69,28 @@ def test_the_reference_swings_up_on_every_rig_and_doing_nothing_fails_on_all():
     assert validation.score(reference) == swung  # noise-free trials: the same again
     idle = validation.score(lambda features: np.zeros(1))
     assert idle.failed == 2
+
+
+def test_validation_on_the_model_starts_each_trial_elsewhere_and_there_every_time():
+    control = ControlConfig(observation="report")
+    validation = Validation("short_rod", control, MODEL, 3, 2.0, np.random.SeedSequence(5))
+    nominal = float(twin.make_env("short_rod").physics.model.body_mass.sum())
+    assert all(env.physics.model.body_mass.sum() == nominal for env in validation.envs)
+    seen = []
+
+    def idle(features):
+        seen.append(features.copy())
+        return np.zeros(1)
+
+    def first_observations():
+        seen.clear()
+        assert validation.score(idle).failed == 3
+        return [seen[k] for k in (0, 100, 200)]  # 2 s trials: 100 steps each
+
+    first = first_observations()
+    assert not any(np.array_equal(a, b) for a, b in ((first[0], first[1]), (first[1], first[2])))
+    again = first_observations()
+    assert all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
 
 
 def test_a_trial_in_which_a_safeguard_acts_fails():
@@ -143,6 +165,7 @@ def test_a_run_that_keeps_its_last_actor_writes_no_actor_last(tmp_path):
     [
         (["--keep-actor", "best"], "argument --keep-actor: invalid choice: 'best'"),
         (["--validation-rigs", "0"], "argument --validation-rigs"),
+        (["--validation-box", "nobox"], "--validation-box: unknown box 'nobox'; known: default"),
     ],
 )
 def test_bad_validation_options_are_one_line_errors(options, message, tmp_path, capsys):

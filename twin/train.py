@@ -99,6 +99,7 @@ TRAIN_OPTIONS = {
     "demonstrations_first": "demonstrations_first",
     "keep_actor": "keep_actor",
     "validation_rigs": "validation_rigs",
+    "validation_box": "validation_box",
 }
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
 EPILOG = f"""exit status:
@@ -260,6 +261,13 @@ def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.Arg
         help="rigs of --keep-actor validated (default: %(default)s)",
     )
     parser.add_argument(
+        "--validation-box",
+        metavar="BOX",
+        help="the box --keep-actor validated draws its rigs from (twin.boxes: default, wide, "
+        f"any_rod, fitted:REPORT), or {validation.MODEL}: the model itself, each trial from "
+        "its own start near hanging rest (default: --randomize's box, else default)",
+    )
+    parser.add_argument(
         "--init-from",
         metavar="ACTOR_OR_RUN",
         help="fine-tune: start from a shipped policy (long_rod, short_rod: its actor and the "
@@ -366,6 +374,11 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
         )
     if config.randomize:
         boxes.box(config.randomize)
+    if config.validation_box not in (None, validation.MODEL):
+        try:
+            boxes.box(config.validation_box)
+        except InputError as error:
+            raise InputError(f"--validation-box: {error}; or {validation.MODEL}") from None
     prior = {}
     if args.init_from is not None:
         start = actor_or_run_file(args.init_from)

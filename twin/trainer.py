@@ -103,6 +103,9 @@ class TrainConfig:
     #: rigs drawn from the run's box (the last one is then actor-last.safetensors).
     keep_actor: str = "last"
     validation_rigs: int = 8
+    #: The box the validation rigs are drawn from (twin.boxes, or twin.validation.MODEL: the
+    #: model itself from starts near hanging rest); None: ``randomize``'s, else the default.
+    validation_box: str | None = None
 
     def steps(self, dt_s: float) -> int:
         """The run's training steps at the control period ``dt_s`` (ControlConfig.dt_s)."""
@@ -546,7 +549,7 @@ def validation(config: TrainConfig, control: ControlConfig) -> Validation | None
     if config.keep_actor != "validated":
         return None
     seed = np.random.SeedSequence(config.seed, spawn_key=(VALIDATION_STREAM,))
-    box = config.randomize or DEFAULT_BOX
+    box = config.validation_box or config.randomize or DEFAULT_BOX
     rigs, seconds = config.validation_rigs, config.eval_seconds
     return Validation(config.model, control, box, rigs, seconds, seed)
 

@@ -5,9 +5,13 @@ DDPG's actor does not settle: from one evaluation to the next a short-rod agent 
 validated actor"), so the actor a run ends with is a draw among them. With
 ``TrainConfig.keep_actor = "validated"`` the run keeps, of its actors at the evaluations, the
 one that does best on a few validation rigs: each a noise-free trial from hanging rest, as the
-study's, on a rig drawn from the run's box (its ``randomize``, else ``default``) by a stream of
-the run's seed of its own, the same rigs at every evaluation. The rigs are not the nominal model,
-so the study's trial on it stays a test the choice has not seen.
+study's, on a rig drawn from the run's box (``validation_box``, else its ``randomize``, else
+``default``) by a stream of the run's seed of its own, the same rigs at every evaluation. The
+rigs are not the nominal model, so the study's trial on it stays a test the choice has not seen.
+``validation_box = "model"`` validates on the model itself instead, each trial from its own
+start near hanging rest (twin.task's randomised start: the cart within ±5 cm, the pole within
+0.1 rad of hanging), the same start at every evaluation: the study's trial, from hanging rest
+exactly, is none of them.
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ from twin.trial import Policy, run_trial, swing_up_time_s
 KEEP_ACTORS = ("last", "validated")
 #: The box validation rigs are drawn from when the run draws none (TrainConfig.randomize).
 DEFAULT_BOX = "default"
+#: The validation "box" of the model itself, each trial from a start near hanging rest.
+MODEL = "model"
 
 
 @dataclass(frozen=True)
@@ -58,8 +64,9 @@ class ValidationScore:
 
 
 class Validation:
-    """``rigs`` rigs around ``model`` drawn from the box named ``box`` by ``seed``, and the
-    trials of ``seconds`` that score an actor on them."""
+    """``rigs`` rigs around ``model`` drawn from the box named ``box`` by ``seed`` (``MODEL``:
+    the model itself, from as many starts), and the trials of ``seconds`` that score an actor
+    on them."""
 
     def __init__(
         self,
@@ -73,21 +80,39 @@ class Validation:
         if not rigs >= 1:
             raise ValueError(f"validation needs at least 1 rig, got {rigs}")
         rng = np.random.default_rng(seed)
-        drawn = [boxes.draw(boxes.box(box), model, rng) for _ in range(rigs)]
-        self.envs = [
-            twin.make_env(
-                model,
-                config=control,
-                time_limit_s=float("inf"),
-                model_params=boxes.variant_params(model, values),
-            )
-            for values in drawn
-        ]
+        if box == MODEL:
+            self.envs = [
+                twin.make_env(
+                    model,
+                    seed=int(rng.integers(2**31)),
+                    config=control,
+                    time_limit_s=float("inf"),
+                    randomize_initial_state=True,
+                )
+                for _ in range(rigs)
+            ]
+        else:
+            drawn = [boxes.draw(boxes.box(box), model, rng) for _ in range(rigs)]
+            self.envs = [
+                twin.make_env(
+                    model,
+                    config=control,
+                    time_limit_s=float("inf"),
+                    model_params=boxes.variant_params(model, values),
+                )
+                for values in drawn
+            ]
+        # Each env's start draws as they stand: every evaluation starts its trial there.
+        self._starts = [env.task.random.get_state() for env in self.envs]
         self.seconds = seconds
 
     def score(self, policy: Policy) -> ValidationScore:
-        """The trials of ``policy`` on every rig."""
-        return ValidationScore(tuple(self._time_s(env, policy) for env in self.envs))
+        """The trials of ``policy`` on every rig, each from its start."""
+        times_s = []
+        for env, start in zip(self.envs, self._starts, strict=True):
+            env.task.random.set_state(start)
+            times_s.append(self._time_s(env, policy))
+        return ValidationScore(tuple(times_s))
 
     def _time_s(self, env, policy: Policy) -> float:
         trial = run_trial(env, policy, self.seconds)
