@@ -94,12 +94,13 @@ def trial_metrics(trial: Trial) -> dict:
 def pumping(trial: Trial, swing_up_s: float | None) -> dict:
     """``region_a_time_s``, ``half_swings_to_region_a`` and ``half_swings_to_swing_up`` of
     ``trial``, whose swing-up is at ``swing_up_s`` (defined above)."""
-    metrics = {"region_a_time_s": None, "half_swings_to_region_a": None}
+    metrics = dict.fromkeys(
+        ("region_a_time_s", "half_swings_to_region_a", "half_swings_to_swing_up")
+    )
     in_a = np.flatnonzero(np.abs(trial.theta_rad) <= REGION_A_RAD)
     if len(in_a):
         metrics["region_a_time_s"] = float(trial.t_s[in_a[0]])
         metrics["half_swings_to_region_a"] = half_swings(trial.theta_rad[: in_a[0] + 1])
-    metrics["half_swings_to_swing_up"] = None
     if swing_up_s is not None:
         up = int(np.searchsorted(trial.t_s, swing_up_s))
         metrics["half_swings_to_swing_up"] = half_swings(trial.theta_rad[: up + 1])
