@@ -40,7 +40,7 @@ from twin.randomization import RandomizedTwin
 from twin.snapshot import get_env_state, load_state, save_state, set_env_state
 from twin.task import check_share
 from twin.trial import PlantRestarts, run_trial, swing_up_time_s
-from twin.validation import DEFAULT_BOX, Validation, ValidationScore, check_keep_actor
+from twin.validation import DEFAULT_BOX, KeptActor, Validation, check_keep_actor
 from twin.x_ref import PracticeSteps
 
 if typing.TYPE_CHECKING:
@@ -343,8 +343,8 @@ class Trainer:
             self.config.model, config=self.control, time_limit_s=float("inf")
         )
         self.validation = validation(self.config, self.control)
-        #: The actor kept so far (keep_actor "validated"): its minute, score and snapshot.
-        self.kept: dict | None = None
+        #: The actor kept so far (keep_actor "validated").
+        self.kept: KeptActor | None = None
         self.step = 0
         self.finished = False  # the source's ``finish`` done
         self.history = np.full((self.steps, len(training_log.STEP_SERIES)), np.nan, np.float32)
@@ -384,7 +384,7 @@ class Trainer:
         if self.kept is None:
             self.agent.save_actor(out / "actor.safetensors")
         else:
-            self.agent.save_actor(out / "actor.safetensors", self.kept["snapshot"])
+            self.agent.save_actor(out / "actor.safetensors", self.kept.snapshot)
             self.agent.save_actor(out / "actor-last.safetensors")
         self.agent.save_agent(out / "agent.safetensors")
 
@@ -470,10 +470,9 @@ class Trainer:
         if self.validation is not None:
             score = self.validation.score(self.agent.act)
             entry["validation"] = score.to_dict()
-            if self.kept is None or score.at_least_as_good_as(self.kept["score"]):
-                snapshot = self.agent.actor_snapshot()
-                self.kept = {"minute": minute, "score": score, "snapshot": snapshot}
-            entry["kept_minute"] = self.kept["minute"]
+            if self.kept is None or score.at_least_as_good_as(self.kept.score):
+                self.kept = KeptActor(minute, score, self.agent.actor_snapshot())
+            entry["kept_minute"] = self.kept.minute
         self.trials.append(entry | {"series": trial})
         if self.minutes:
             self.minutes[-1]["eval"] = {k: v for k, v in self.trials[-1].items() if k != "series"}
@@ -491,7 +490,7 @@ class Trainer:
                 "losses": self._losses.tolist(),
                 "updates": self._updates,
                 "history": self.history,
-                "kept": None if self.kept is None else _kept_state(self.kept),
+                "kept": None if self.kept is None else self.kept.to_state(),
             },
             "source": self.source.get_state(),
         }
@@ -526,7 +525,7 @@ class Trainer:
             self._losses = np.array(state["losses"])
             self._updates = state["updates"]
             kept = state.get("kept")  # older runs kept their last actor
-            self.kept = None if kept is None else _kept_from_state(kept)
+            self.kept = None if kept is None else KeptActor.from_state(kept)
             self.source.set_state(saved["source"])
         except (KeyError, TypeError, ValueError) as error:
             raise InputError(
@@ -552,16 +551,6 @@ def validation(config: TrainConfig, control: ControlConfig) -> Validation | None
     box = config.validation_box or config.randomize or DEFAULT_BOX
     rigs, seconds = config.validation_rigs, config.eval_seconds
     return Validation(config.model, control, box, rigs, seconds, seed)
-
-
-def _kept_state(kept: dict) -> dict:
-    times_s = np.array(kept["score"].times_s)
-    return {"minute": kept["minute"], "times_s": times_s, "snapshot": kept["snapshot"]}
-
-
-def _kept_from_state(state: dict) -> dict:
-    score = ValidationScore(tuple(float(t) for t in state["times_s"]))
-    return {"minute": state["minute"], "score": score, "snapshot": state["snapshot"]}
 
 
 def _checkpoint_name(step: int) -> str:

@@ -81,27 +81,19 @@ class Validation:
             raise ValueError(f"validation needs at least 1 rig, got {rigs}")
         rng = np.random.default_rng(seed)
         if box == MODEL:
-            self.envs = [
-                twin.make_env(
-                    model,
-                    seed=int(rng.integers(2**31)),
-                    config=control,
-                    time_limit_s=float("inf"),
-                    randomize_initial_state=True,
-                )
+            rig_options = [
+                {"seed": int(rng.integers(2**31)), "randomize_initial_state": True}
                 for _ in range(rigs)
             ]
         else:
-            drawn = [boxes.draw(boxes.box(box), model, rng) for _ in range(rigs)]
-            self.envs = [
-                twin.make_env(
-                    model,
-                    config=control,
-                    time_limit_s=float("inf"),
-                    model_params=boxes.variant_params(model, values),
-                )
-                for values in drawn
+            drawn_from = boxes.box(box)
+            rig_options = [
+                {"model_params": boxes.sample(drawn_from, model, rng)} for _ in range(rigs)
             ]
+        self.envs = [
+            twin.make_env(model, config=control, time_limit_s=float("inf"), **options)
+            for options in rig_options
+        ]
         # Each env's start draws as they stand: every evaluation starts its trial there.
         self._starts = [env.task.random.get_state() for env in self.envs]
         self.seconds = seconds
@@ -120,6 +112,26 @@ class Validation:
         if not held or trial.hard_limit_hit or np.any(trial.safeguard != 0):
             return math.inf
         return swing_up_s
+
+
+@dataclass(frozen=True)
+class KeptActor:
+    """The actor a validated run keeps so far: the minute of its evaluation, its score and
+    its weights (DDPG.actor_snapshot)."""
+
+    minute: float
+    score: ValidationScore
+    snapshot: np.ndarray
+
+    def to_state(self) -> dict:
+        """For a checkpoint (twin.snapshot.save_state: JSON values and arrays)."""
+        times_s = np.array(self.score.times_s)
+        return {"minute": self.minute, "times_s": times_s, "snapshot": self.snapshot}
+
+    @classmethod
+    def from_state(cls, state: dict) -> KeptActor:
+        score = ValidationScore(tuple(float(t) for t in state["times_s"]))
+        return cls(state["minute"], score, state["snapshot"])
 
 
 def check_keep_actor(keep_actor: str) -> None:
