@@ -249,9 +249,8 @@ def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.Arg
         default=defaults.keep_actor,
         help="the actor.safetensors the run ends with: the last actor (default), or, of the "
         "actors at the evaluations (--eval-every), the one that swings up fastest on "
-        "--validation-rigs rigs drawn from the run's box (--randomize, else default; a trial "
-        "fails if it does not hold or a safeguard acts), the last then actor-last.safetensors "
-        "(twin.validation)",
+        "--validation-rigs rigs drawn from --validation-box (a trial fails if it does not "
+        "hold or a safeguard acts), the last then actor-last.safetensors (twin.validation)",
     )
     parser.add_argument(
         "--validation-rigs",
