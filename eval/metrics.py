@@ -38,13 +38,10 @@ from twin.config import ControlConfig
 from twin.reward import Region
 from twin.safeguard import Safeguard, count_activations
 from twin.trial import UPRIGHT_RAD, Trial, swing_up_time_s
+from twin.x_ref import settles_at
 
 #: Region A's band about upright, θ_thresh of the report's Tab. symbollist [rad].
 REGION_A_RAD = ControlConfig().theta_thresh_rad
-#: The band around x_ref that the time to x_ref is measured to [m].
-X_REF_BAND_M = 0.01
-#: The band around a step's new x_ref that its settling time is measured to [m].
-STEP_BAND_M = 0.01
 
 
 def trial_metrics(trial: Trial) -> dict:
@@ -84,10 +81,9 @@ def trial_metrics(trial: Trial) -> dict:
     x_error = trial.x_m[start:stop] - trial.x_ref_m[start:stop]
     metrics["rms_x_error_m"] = float(np.sqrt(np.mean(x_error**2)))
     metrics["rms_theta_rad"] = float(np.sqrt(np.mean(trial.theta_rad[start:stop] ** 2)))
-    outside = np.flatnonzero(np.abs(trial.x_m[start:] - trial.x_ref_m[start:]) > X_REF_BAND_M)
-    settle = start + (outside[-1] + 1 if len(outside) else 0)
-    if settle < len(trial.t_s):
-        metrics["time_to_x_ref_s"] = float(trial.t_s[settle])
+    settle = settles_at(trial.x_m[start:] - trial.x_ref_m[start:])
+    if settle is not None:
+        metrics["time_to_x_ref_s"] = float(trial.t_s[start + settle])
     return metrics
 
 
@@ -123,9 +119,7 @@ def x_ref_steps(trial: Trial) -> list[dict]:
     for start, end in zip(starts, ends, strict=True):
         before, after = float(x_ref[start - 1]), float(x_ref[start])
         error = trial.x_m[start:end] - after
-        outside = np.flatnonzero(np.abs(error) > STEP_BAND_M)
-        settled = not len(outside) or outside[-1] < len(error) - 1
-        settle = start + (outside[-1] + 1 if len(outside) else 0)
+        settle = settles_at(error)
         overshoot_m = max(float(np.max(error * np.sign(after - before))), 0.0)
         steps.append(
             {
@@ -133,7 +127,7 @@ def x_ref_steps(trial: Trial) -> list[dict]:
                 "from_m": before,
                 "to_m": after,
                 "settling_time_s": (
-                    float(trial.t_s[settle] - trial.t_s[start]) if settled else None
+                    None if settle is None else float(trial.t_s[start + settle] - trial.t_s[start])
                 ),
                 "overshoot_m": overshoot_m,
                 "overshoot_percent": 100 * overshoot_m / abs(after - before),

@@ -49,7 +49,7 @@ from twin import models, train
 from twin.cli import number, positive, user_errors_reported
 from twin.figures import save_figure
 from twin.files import LOGS_DIR, write_text_atomically
-from twin.x_ref import XRefSchedule
+from twin.x_ref import X_REF_REACHED_S, X_REF_STEP, X_REF_STEP_SETTLED_S, X_REF_STEP_TRIAL_S
 
 DEFAULT_OUT = LOGS_DIR / "study"
 
@@ -109,16 +109,6 @@ def check_new_runs(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
             train_parser, new_run_args(args.out, model, 0, args.minutes, args.train_arg)
         )
         train.new_run(train_parser, options)
-
-
-#: The x_ref step of the step trial: 0.1 m at 12 s, the pole up from hanging rest by then.
-X_REF_STEP = XRefSchedule((0.0, 12.0), (0.0, 0.1))
-X_REF_STEP_TRIAL_S = 20.0
-#: A step counts as followed when it settled to ±1 cm within this with the pole kept up.
-X_REF_STEP_SETTLED_S = 3.0
-#: An agent counts as at x_ref when its cart stays within ±1 cm of it (eval.metrics' time to
-#: x_ref) from at most this long after its swing-up on [s].
-X_REF_REACHED_S = 4.0
 
 
 def final_trials(run: Path, seconds: float | None = None) -> dict:

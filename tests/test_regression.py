@@ -17,13 +17,14 @@ from eval.metrics import trial_metrics
 from eval.policies import make_policy, policy_and_control
 from eval.robustness import rig_trial
 from eval.rollout import rollout
-from eval.study import X_REF_STEP, X_REF_STEP_TRIAL_S, to_x_ref_after_swing_up_s
+from eval.study import to_x_ref_after_swing_up_s
 from twin import boxes
 from twin.actors import POLICIES_DIR
 from twin.can.protocol import Format
 from twin.can.weights import image_params, weight_image
 from twin.config import ControlConfig
 from twin.trial import run_trial
+from twin.x_ref import X_REF_STEP, X_REF_STEP_TRIAL_S
 
 TRIAL_S = 20.0
 #: (policy, rod): the swing-up time bound [s].

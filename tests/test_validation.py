@@ -13,11 +13,14 @@ from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from agents.dense import named_views
 from eval.reference import REFERENCE_CONTROLLERS
+from eval.rollout import rollout
 from tests.test_train import SHORT, assert_resumes_bit_identically
 from twin import train
 from twin.config import ControlConfig
 from twin.trainer import DirectSource, TrainConfig, Trainer
-from twin.validation import MODEL, Validation, ValidationScore
+from twin.trial import swing_up_time_s
+from twin.validation import MODEL, Validation, ValidationScore, tracks_x_ref
+from twin.x_ref import X_REF_STEP, X_REF_STEP_TRIAL_S
 
 INF = math.inf
 
@@ -99,6 +102,68 @@ def test_a_trial_in_which_a_safeguard_acts_fails():
     assert validation.score(lambda features: np.ones(1)).times_s == (INF,)
 
 
+@pytest.fixture(scope="module")
+def stepped_reference():
+    """The reference's x_ref step trial on the short rod: swung up, at x_ref, the step followed."""
+    trial, _ = rollout("energy_lqr", "short_rod", seconds=X_REF_STEP_TRIAL_S, x_ref_m=X_REF_STEP)
+    swing_up_s, held = swing_up_time_s(trial.t_s, trial.theta_rad)
+    assert held and swing_up_s < 3.0
+    return trial, swing_up_s
+
+
+def altered(trial, series: str, from_s: float, to_s: float, by: float):
+    """``trial`` with ``by`` added to ``series`` over [from_s, to_s)."""
+    values = getattr(trial, series).copy()
+    values[(trial.t_s >= from_s) & (trial.t_s < to_s)] += by
+    return dataclasses.replace(trial, **{series: values})
+
+
+STEP_S = X_REF_STEP.times_s[1]
+
+
+@pytest.mark.parametrize(
+    ("series", "stretch_s", "by", "tracks"),
+    [
+        ("x_m", lambda up_s: (0, 0), 0.0, True),  # as it ran
+        ("x_m", lambda up_s: (up_s, up_s + 3.9), 0.02, True),  # at x_ref 3.9 s after swing-up
+        ("x_m", lambda up_s: (up_s, up_s + 4.1), 0.02, False),  # 4.1 s: late
+        ("x_m", lambda up_s: (10.0, STEP_S), 0.015, False),  # off x_ref before the step
+        ("x_m", lambda up_s: (STEP_S, STEP_S + 2.9), 0.02, True),  # step settled in 2.9 s
+        ("x_m", lambda up_s: (STEP_S, STEP_S + 3.1), 0.02, False),  # in 3.1 s: late
+        ("x_m", lambda up_s: (STEP_S, 99.0), 0.02, False),  # never settled
+        ("theta_rad", lambda up_s: (17.0, 17.5), 0.25, False),  # the pole off upright
+    ],
+)
+def test_tracking_is_at_x_ref_4_s_after_the_swing_up_and_the_step_settled_in_3_s(
+    stepped_reference, series, stretch_s, by, tracks
+):
+    trial, swing_up_s = stepped_reference
+    assert tracks_x_ref(altered(trial, series, *stretch_s(swing_up_s), by), swing_up_s) is tracks
+
+
+def test_tracking_validation_fails_trials_that_hold_the_pole_beside_x_ref():
+    """The reference tracks on the model (safeguards off: from these starts they act); made
+    to believe the cart 2 cm short of where it is, it holds the pole 2 cm beside x_ref: the
+    swing-up validation passes it, the tracking validation fails it."""
+    control = ControlConfig(observation="report", safeguards=False)
+    tracking, swing_up = (
+        Validation("short_rod", control, MODEL, 3, 20.0, np.random.SeedSequence(2), trial)
+        for trial in ("tracking", "swing_up")
+    )
+    assert tracking.seconds == X_REF_STEP_TRIAL_S
+    reference = REFERENCE_CONTROLLERS["energy_lqr"]("short_rod")
+    assert tracking.score(reference).failed == 0
+
+    def beside(features):
+        shifted = features.copy()
+        shifted[0] -= 0.02 / control.x_max_m  # x_k / x_max
+        shifted[7] += 0.02 / (2 * control.x_max_m)  # (x_ref - x_k) / (2 x_max)
+        return reference(shifted)
+
+    assert swing_up.score(beside).failed == 0
+    assert tracking.score(beside).failed == 3
+
+
 def test_a_validated_run_keeps_the_actor_that_scored_best_and_the_last_beside_it(
     tmp_path, monkeypatch
 ):
@@ -166,6 +231,7 @@ def test_a_run_that_keeps_its_last_actor_writes_no_actor_last(tmp_path):
         (["--keep-actor", "best"], "argument --keep-actor: invalid choice: 'best'"),
         (["--validation-rigs", "0"], "argument --validation-rigs"),
         (["--validation-box", "nobox"], "--validation-box: unknown box 'nobox'; known: default"),
+        (["--validation-trial", "step"], "argument --validation-trial: invalid choice: 'step'"),
     ],
 )
 def test_bad_validation_options_are_one_line_errors(options, message, tmp_path, capsys):
@@ -180,3 +246,5 @@ def test_the_config_refuses_an_unknown_choice_and_no_rigs():
         TrainConfig(keep_actor="best")
     with pytest.raises(ValueError, match="validation_rigs must be >= 1"):
         dataclasses.replace(TrainConfig(), validation_rigs=0)
+    with pytest.raises(ValueError, match="validation_trial must be one of swing_up, tracking"):
+        TrainConfig(validation_trial="step")

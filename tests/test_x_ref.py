@@ -7,7 +7,7 @@ import pytest
 import twin
 from twin.snapshot import get_env_state, set_env_state
 from twin.trial import run_trial
-from twin.x_ref import PracticeSteps, XRefSchedule
+from twin.x_ref import PracticeSteps, XRefSchedule, settles_at
 
 PRACTICE = PracticeSteps(range_m=0.1, hold_s=0.2)
 
@@ -111,3 +111,16 @@ def test_a_practice_without_a_range_or_a_hold_is_refused(practice, message):
 def test_a_practice_beyond_x_safe_is_refused():
     with pytest.raises(ValueError, match=r"x_ref_m must lie within ±x_safe = ±0.17 m, got 0.2"):
         twin.make_env("long_rod", x_ref_m=PracticeSteps(0.2))
+
+
+@pytest.mark.parametrize(
+    ("error_m", "index"),
+    [
+        ([0.0, 0.005, -0.01], 0),  # within the band throughout (its edge included)
+        ([0.05, -0.02, 0.01, 0.0], 2),  # settles after its last excursion
+        ([0.0, 0.02, 0.0, -0.011], None),  # outside at the end
+        ([], None),
+    ],
+)
+def test_settling_is_from_the_last_excursion_out_of_the_band_on(error_m, index):
+    assert settles_at(np.array(error_m)) == index

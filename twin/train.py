@@ -100,6 +100,7 @@ TRAIN_OPTIONS = {
     "keep_actor": "keep_actor",
     "validation_rigs": "validation_rigs",
     "validation_box": "validation_box",
+    "validation_trial": "validation_trial",
 }
 DSP_SET_BY = {"bring_down_after_upright_s": "--bring-down-after", "noise_seed": "--seed"}
 EPILOG = f"""exit status:
@@ -265,6 +266,14 @@ def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.Arg
         help="the box --keep-actor validated draws its rigs from (twin.boxes: default, wide, "
         f"any_rod, fitted:REPORT), or {validation.MODEL}: the model itself, each trial from "
         "its own start near hanging rest (default: --randomize's box, else default)",
+    )
+    parser.add_argument(
+        "--validation-trial",
+        choices=validation.VALIDATION_TRIALS,
+        default=defaults.validation_trial,
+        help="what a trial of --keep-actor validated judges: the swing-up (default), or "
+        "tracking: the study's x_ref step trial, failing too if the cart is not within ±1 cm "
+        "of x_ref 4 s after the swing-up or the 0.1 m step does not settle within 3 s",
     )
     parser.add_argument(
         "--init-from",

@@ -40,7 +40,14 @@ from twin.randomization import RandomizedTwin
 from twin.snapshot import get_env_state, load_state, save_state, set_env_state
 from twin.task import check_share
 from twin.trial import PlantRestarts, run_trial, swing_up_time_s
-from twin.validation import DEFAULT_BOX, KeptActor, Validation, check_keep_actor
+from twin.validation import (
+    DEFAULT_BOX,
+    KEEP_ACTORS,
+    VALIDATION_TRIALS,
+    KeptActor,
+    Validation,
+    check_choice,
+)
 from twin.x_ref import PracticeSteps
 
 if typing.TYPE_CHECKING:
@@ -106,6 +113,9 @@ class TrainConfig:
     #: The box the validation rigs are drawn from (twin.boxes, or twin.validation.MODEL: the
     #: model itself from starts near hanging rest); None: ``randomize``'s, else the default.
     validation_box: str | None = None
+    #: What a validation trial judges (twin.validation.VALIDATION_TRIALS): the swing-up, or
+    #: the swing-up and issue 13's tracking in the x_ref step trial.
+    validation_trial: str = "swing_up"
 
     def steps(self, dt_s: float) -> int:
         """The run's training steps at the control period ``dt_s`` (ControlConfig.dt_s)."""
@@ -127,7 +137,8 @@ class TrainConfig:
         check_share("demonstration_share", self.demonstration_share)
         if not self.demonstrations_first >= 0:
             raise ValueError(f"demonstrations_first must be >= 0, got {self.demonstrations_first}")
-        check_keep_actor(self.keep_actor)
+        check_choice("keep_actor", self.keep_actor, KEEP_ACTORS)
+        check_choice("validation_trial", self.validation_trial, VALIDATION_TRIALS)
         if not self.validation_rigs >= 1:
             raise ValueError(f"validation_rigs must be >= 1, got {self.validation_rigs}")
         self.x_ref()  # PracticeSteps refuses a hold <= 0 (x_safe: twin.train, the task)
@@ -550,7 +561,7 @@ def validation(config: TrainConfig, control: ControlConfig) -> Validation | None
     seed = np.random.SeedSequence(config.seed, spawn_key=(VALIDATION_STREAM,))
     box = config.validation_box or config.randomize or DEFAULT_BOX
     rigs, seconds = config.validation_rigs, config.eval_seconds
-    return Validation(config.model, control, box, rigs, seconds, seed)
+    return Validation(config.model, control, box, rigs, seconds, seed, config.validation_trial)
 
 
 def _checkpoint_name(step: int) -> str:

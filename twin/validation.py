@@ -12,6 +12,12 @@ rigs are not the nominal model, so the study's trial on it stays a test the choi
 start near hanging rest (twin.task's randomised start: the cart within ±5 cm, the pole within
 0.1 rad of hanging), the same start at every evaluation: the study's trial, from hanging rest
 exactly, is none of them.
+
+``validation_trial = "tracking"`` judges as issue 13 does: each trial is the study's x_ref step
+trial (twin.x_ref's ``X_REF_STEP``: 0.1 m at 12 s of 20 s), and it fails too if the cart is not
+within ±1 cm of x_ref by 4 s after the swing-up (and from then to the step), or the step does
+not settle within 3 s with the pole up. The swing-up alone keeps actors that swing up fast and
+wander off x_ref (README, "Keeping the validated actor").
 """
 
 from __future__ import annotations
@@ -25,7 +31,14 @@ import numpy as np
 import twin
 from twin import boxes
 from twin.config import ControlConfig
-from twin.trial import Policy, run_trial, swing_up_time_s
+from twin.trial import UPRIGHT_RAD, Policy, Trial, run_trial, swing_up_time_s
+from twin.x_ref import (
+    X_REF_REACHED_S,
+    X_REF_STEP,
+    X_REF_STEP_SETTLED_S,
+    X_REF_STEP_TRIAL_S,
+    settles_at,
+)
 
 #: What a run keeps as its actor.safetensors: the last actor, or the validated one.
 KEEP_ACTORS = ("last", "validated")
@@ -33,6 +46,8 @@ KEEP_ACTORS = ("last", "validated")
 DEFAULT_BOX = "default"
 #: The validation "box" of the model itself, each trial from a start near hanging rest.
 MODEL = "model"
+#: What a validation trial judges: the swing-up (held, no safeguard), or that and the tracking.
+VALIDATION_TRIALS = ("swing_up", "tracking")
 
 
 @dataclass(frozen=True)
@@ -65,8 +80,8 @@ class ValidationScore:
 
 class Validation:
     """``rigs`` rigs around ``model`` drawn from the box named ``box`` by ``seed`` (``MODEL``:
-    the model itself, from as many starts), and the trials of ``seconds`` that score an actor
-    on them."""
+    the model itself, from as many starts), and the trials that score an actor on them: of
+    ``seconds`` judging the swing-up, or (``trial`` "tracking") the x_ref step trials."""
 
     def __init__(
         self,
@@ -76,9 +91,13 @@ class Validation:
         rigs: int,
         seconds: float,
         seed: np.random.SeedSequence,
+        trial: str = "swing_up",
     ):
         if not rigs >= 1:
             raise ValueError(f"validation needs at least 1 rig, got {rigs}")
+        check_choice("validation_trial", trial, VALIDATION_TRIALS)
+        self.tracking = trial == "tracking"
+        x_ref_m = X_REF_STEP if self.tracking else 0.0
         rng = np.random.default_rng(seed)
         if box == MODEL:
             rig_options = [
@@ -91,12 +110,14 @@ class Validation:
                 {"model_params": boxes.sample(drawn_from, model, rng)} for _ in range(rigs)
             ]
         self.envs = [
-            twin.make_env(model, config=control, time_limit_s=float("inf"), **options)
+            twin.make_env(
+                model, config=control, time_limit_s=float("inf"), x_ref_m=x_ref_m, **options
+            )
             for options in rig_options
         ]
         # Each env's start draws as they stand: every evaluation starts its trial there.
         self._starts = [env.task.random.get_state() for env in self.envs]
-        self.seconds = seconds
+        self.seconds = X_REF_STEP_TRIAL_S if self.tracking else seconds
 
     def score(self, policy: Policy) -> ValidationScore:
         """The trials of ``policy`` on every rig, each from its start."""
@@ -111,7 +132,29 @@ class Validation:
         swing_up_s, held = swing_up_time_s(trial.t_s, trial.theta_rad)
         if not held or trial.hard_limit_hit or np.any(trial.safeguard != 0):
             return math.inf
+        if self.tracking and not tracks_x_ref(trial, swing_up_s):
+            return math.inf
         return swing_up_s
+
+
+def tracks_x_ref(trial: Trial, swing_up_s: float) -> bool:
+    """Whether a trial of ``X_REF_STEP`` swung up at ``swing_up_s`` meets issue 13's tracking:
+    the cart within ±1 cm of x_ref from ``X_REF_REACHED_S`` after the swing-up to the step,
+    and the step settled to ±1 cm within ``X_REF_STEP_SETTLED_S`` with the pole up."""
+    step_s = X_REF_STEP.times_s[1]
+    swing_up, step = np.searchsorted(trial.t_s, (swing_up_s, step_s))
+    if step >= len(trial.t_s):
+        return False
+    error_m = trial.x_m - trial.x_ref_m
+    reached = settles_at(error_m[swing_up:step])
+    settled = settles_at(error_m[step:])
+    return bool(
+        reached is not None
+        and trial.t_s[swing_up + reached] - swing_up_s <= X_REF_REACHED_S
+        and settled is not None
+        and trial.t_s[step + settled] - step_s <= X_REF_STEP_SETTLED_S
+        and np.all(np.abs(trial.theta_rad[step:]) < UPRIGHT_RAD)
+    )
 
 
 @dataclass(frozen=True)
@@ -134,7 +177,7 @@ class KeptActor:
         return cls(state["minute"], score, state["snapshot"])
 
 
-def check_keep_actor(keep_actor: str) -> None:
-    """ValueError unless ``keep_actor`` is one of KEEP_ACTORS."""
-    if keep_actor not in KEEP_ACTORS:
-        raise ValueError(f"keep_actor must be one of {', '.join(KEEP_ACTORS)}, got {keep_actor!r}")
+def check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
+    """ValueError unless ``value`` (of the option ``name``) is one of ``allowed``."""
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")

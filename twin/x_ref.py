@@ -9,6 +9,11 @@ The report trains at x_ref = 0 only, so its agents never see another x_ref and d
 one (a 0.1 m step leaves them oscillating about 0). ``PracticeSteps`` is x_ref for training:
 0 while an episode's first hold lasts (the swing-up from rest, as every trial starts), then a
 new value every hold, drawn uniformly within ±range by the task's seeded generator.
+
+Issue 13's tracking test is here too, for the study to judge by and a validated run to choose
+by: a trial from hanging rest whose x_ref steps by 0.1 m at 12 s (``X_REF_STEP``); the cart is
+to stay within ±1 cm of x_ref (``X_REF_BAND_M``) from at most 4 s after the swing-up on, and the
+step to settle to that band within 3 s with the pole kept up.
 """
 
 from __future__ import annotations
@@ -79,6 +84,27 @@ class PracticeSteps:
             raise ValueError(f"x_ref practice needs a range > 0 m, got {self.range_m}")
         if not (math.isfinite(self.hold_s) and self.hold_s > 0):
             raise ValueError(f"x_ref practice needs a hold > 0 s, got {self.hold_s}")
+
+
+#: The band about x_ref that the cart is to settle to [m] (issue 13).
+X_REF_BAND_M = 0.01
+#: The step trial's x_ref: 0.1 m at 12 s, the pole up from hanging rest by then.
+X_REF_STEP = XRefSchedule((0.0, 12.0), (0.0, 0.1))
+X_REF_STEP_TRIAL_S = 20.0
+#: A step counts as followed when it settled to the band within this with the pole kept up.
+X_REF_STEP_SETTLED_S = 3.0
+#: A cart counts as at x_ref when it stays in the band from at most this long after the
+#: swing-up on [s].
+X_REF_REACHED_S = 4.0
+
+
+def settles_at(error_m: np.ndarray, band_m: float = X_REF_BAND_M) -> int | None:
+    """The first index from which |error_m| <= band_m to its end; None if its last is outside
+    (or it is empty)."""
+    outside = np.flatnonzero(np.abs(error_m) > band_m)
+    if not len(error_m) or (len(outside) and outside[-1] == len(error_m) - 1):
+        return None
+    return int(outside[-1] + 1) if len(outside) else 0
 
 
 def schedule_argument(text: str) -> XRefSchedule:
