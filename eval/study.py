@@ -25,9 +25,9 @@ agents that used none, the median RMS x error over the upright stretch, how many
 stayed within ±1 cm of x_ref from at most 4 s after their swing-up on and the median of that
 time, and how many agents held the pole without the safeguards: does a controller need them? To
 train without them, pass ``--train-arg=--control=safeguards=false``. A third rerun steps x_ref
-by 0.1 m (``X_REF_STEP``, 12 s into a 20 s trial, with the safeguards): the table counts the
-agents whose step settled to ±1 cm within 3 s with the pole kept up, and gives the median
-settling time of those whose step settled at all.
+by 0.1 m (twin.x_ref's ``X_REF_STEP``, 12 s into a 20 s trial, with the safeguards): the table
+counts the agents whose step settled to ±1 cm within 3 s with the pole kept up, and gives the
+median settling time of those whose step settled at all.
 """
 
 from __future__ import annotations
