@@ -9,7 +9,9 @@ of ``--also-on``), of eval.study's final trials (without the safeguards; the 0.1
 and the run's control framework (whose observation the actor is then given); and
 ``models/policies/agents/<name>.safetensors``, the run's actor and critic, which
 ``twin.train --init-from <name>`` fine-tunes (a prior's critic that knows its actor holds a
-failing rig within a minute or two, where a fresh one first has to learn).
+failing rig within a minute or two, where a fresh one first has to learn). Of a run that kept
+its validated actor (``--keep-actor validated``) the shipped agent is that actor with the
+run's last critic, so that fine-tuning the name starts from the actor shipped under it.
 """
 
 from __future__ import annotations
@@ -118,13 +120,18 @@ def ship(run: Path, name: str, seconds: float = 20.0, also_on: tuple[str, ...] =
     also = {
         model: rollout(run / "actor.safetensors", model, seconds=seconds)[1] for model in also_on
     }
-    checkpoint.read(run / "agent.safetensors", (checkpoint.AGENT,))  # nor an agent that does not
+    agent = checkpoint.read(run / "agent.safetensors", (checkpoint.AGENT,))  # nor an agent
     agents_dir = POLICIES_DIR / AGENTS_SUBDIR
     agents_dir.mkdir(parents=True, exist_ok=True)
-    for source, target in (
-        (run / "actor.safetensors", POLICIES_DIR / f"{name}.safetensors"),
-        (run / "agent.safetensors", agents_dir / f"{name}.safetensors"),
-    ):
+    shipped_agent = agents_dir / f"{name}.safetensors"
+    kept = config["train"].get("keep_actor") == "validated"
+    copies = [(run / "actor.safetensors", POLICIES_DIR / f"{name}.safetensors")]
+    if kept:  # the kept actor with the last critic
+        actor = checkpoint.read(run / "actor.safetensors", (checkpoint.ACTOR,)).tensors
+        checkpoint.write(shipped_agent, checkpoint.AGENT, agent.config, agent.tensors | actor)
+    else:
+        copies.append((run / "agent.safetensors", shipped_agent))
+    for source, target in copies:
         with written_atomically(target) as partial:
             shutil.copyfile(source, partial)
     card = {
@@ -139,6 +146,7 @@ def ship(run: Path, name: str, seconds: float = 20.0, also_on: tuple[str, ...] =
         **({"metrics_also_on": also} if also else {}),
         "control": config["control"],
         "agent": f"models/policies/{AGENTS_SUBDIR}/{name}.safetensors",
+        **({"agent_actor": "the validated actor, with the run's last critic"} if kept else {}),
     }
     write_text_atomically(POLICIES_DIR / f"{name}.json", json.dumps(card, indent=1) + "\n")
     return card

@@ -4,8 +4,11 @@ what does not load is not shipped."""
 import dataclasses
 import json
 import shlex
+import shutil
 
+import numpy as np
 import pytest
+from safetensors.numpy import load_file
 
 from agents.checkpoint import CheckpointError
 from agents.config import DDPGConfig
@@ -138,6 +141,22 @@ def test_a_shipped_policy_brings_its_critic_to_fine_tuning_and_its_card_other_ro
     _, _, agent_config, _ = train.new_run(train.build_parser(), args)
     assert agent_config.critic_warmup_steps == 0  # the critic came with it
     assert agent_config.critic_lr_init == pytest.approx(DDPGConfig().critic_lr_init * 0.1)
+
+
+def test_a_validated_runs_shipped_agent_is_its_kept_actor_with_the_last_critic(tmp_path, policies):
+    validating = ("--keep-actor", "validated", "--validation-rigs", "1", "--eval-every", "0.02")
+    run = tiny_run(tmp_path / "run", *validating)
+    other = tiny_run(tmp_path / "other", "--seed", "2")
+    # As if an earlier actor had been kept: one that is not agent.safetensors' actor.
+    shutil.copyfile(other / "actor.safetensors", run / "actor.safetensors")
+    card = ship.ship(run, "tiny", seconds=1.0)
+    assert card["agent_actor"] == "the validated actor, with the run's last critic"
+    shipped = load_file(policies / "agents" / "tiny.safetensors")
+    actor, last = load_file(run / "actor.safetensors"), load_file(run / "agent.safetensors")
+    assert set(shipped) == set(last)
+    for name, tensor in shipped.items():
+        np.testing.assert_array_equal(tensor, (actor if name in actor else last)[name], name)
+    assert any(not np.array_equal(actor[name], last[name]) for name in actor)
 
 
 def test_a_tracking_run_is_named_by_its_recipe_and_parses_back():
