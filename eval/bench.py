@@ -8,6 +8,10 @@ update each) of ``python -m twin.train`` run whole (logging, trials and checkpoi
 and of Stable-Baselines3's DDPG with the same network sizes and batch on the same twin
 (through ``twin.gym_adapter``), and their ratio. Needs the ``bench`` extra.
 
+``python -m eval.bench validation``: the wall time of a ``fast_tracking`` run with a trial every
+simulated minute that keeps its validated actor (``--keep-actor validated``: eight more trials
+at each) against the same run keeping its last one, and the share the validation adds.
+
 ``python -m eval.bench recording``: reading a BLF log of an hour of the rig's traffic (50 Hz,
 five step frames a step, a heartbeat every 100 ms) into a ``Recording`` with
 ``twin.can.bus_log.read_recording``, against python-can's reader with cantools decoding each
@@ -84,6 +88,27 @@ def bench_train(minutes: float, sb3_steps: int, model: str) -> dict[str, float]:
     print(f"{f'twin.train ({minutes:g} sim min, whole)':<34}{ours:>10,.0f}{ours / sb3:>9.2f}")
     print(f"{'stable-baselines3 DDPG':<34}{sb3:>10,.0f}{1:>9.2f}")
     return {"ours": ours, "sb3": sb3}
+
+
+def bench_validation(minutes: float, eval_every: float, model: str) -> dict[str, float]:
+    from twin import train
+
+    twin.models.load(model)
+    options = ["--config", "fast_tracking", "--model", model, "--minutes", str(minutes)]
+    options += ["--eval-every", str(eval_every), "--no-progress"]
+    seconds = {}
+    for keep in ("last", "validated"):
+        with tempfile.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            train.main([*options, "--keep-actor", keep, "--out", out])
+            seconds[keep] = time.perf_counter() - start
+    last, validated = seconds["last"], seconds["validated"]
+    print(f"{minutes:g} simulated min of {model}, a trial every {eval_every:g} min")
+    print(f"{'--keep-actor':<14}{'seconds':>9}{'vs last':>9}")
+    for keep, wall_s in seconds.items():
+        print(f"{keep:<14}{wall_s:>9.1f}{wall_s / last:>9.2f}")
+    print(f"the validation adds {validated - last:.1f} s, {100 * (validated / last - 1):.0f} %")
+    return seconds
 
 
 def sb3_steps_per_second(steps: int, model: str) -> float:
@@ -208,6 +233,14 @@ def main(argv: list[str] | None = None) -> None:
         "--sb3-steps", type=positive(int), default=2000, help="SB3 steps timed (default 2000)"
     )
     train.add_argument("--model", default="long_rod", help="model (default long_rod)")
+    validation = sub.add_parser("validation", help="a run keeping its validated actor vs last")
+    validation.add_argument(
+        "--minutes", type=positive(float), default=5.0, help="simulated minutes (default 5)"
+    )
+    validation.add_argument(
+        "--eval-every", type=positive(float), default=1.0, help="minutes (default 1)"
+    )
+    validation.add_argument("--model", default="short_rod", help="model (default short_rod)")
     recording = sub.add_parser("recording", help="reading an hour's CAN log vs frame by frame")
     recording.add_argument(
         "--minutes", type=positive(float), default=60.0, help="of traffic (default 60)"
@@ -218,6 +251,8 @@ def main(argv: list[str] | None = None) -> None:
             bench_env(args.steps, args.repeats)
         elif args.what == "train":
             bench_train(args.minutes, args.sb3_steps, args.model)
+        elif args.what == "validation":
+            bench_validation(args.minutes, args.eval_every, args.model)
         else:
             bench_recording(args.minutes)
 

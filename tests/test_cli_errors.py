@@ -340,6 +340,11 @@ EVALUATION_CASES = [
     ("eval.bench", ["env", "--steps", "0"], "argument --steps: must be an int > 0"),
     ("eval.bench", ["train", "--model", "middle_rod"], "train: error: unknown model 'middle_rod'"),
     ("eval.bench", ["recording", "--minutes", "0.00001"], "hold no control step"),
+    (
+        "eval.bench",
+        ["validation", "--model", "middle_rod"],
+        "validation: error: unknown model 'middle_rod'",
+    ),
     ("eval.make_recording", ["--out", "{tmp}", "--model", "middle_rod"], "unknown model"),
     (
         "eval.make_recording",

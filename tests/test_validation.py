@@ -12,6 +12,7 @@ import twin
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from agents.dense import named_views
+from eval import bench
 from eval.reference import REFERENCE_CONTROLLERS
 from eval.rollout import rollout
 from tests.test_train import SHORT, assert_resumes_bit_identically
@@ -248,3 +249,12 @@ def test_the_config_refuses_an_unknown_choice_and_no_rigs():
         dataclasses.replace(TrainConfig(), validation_rigs=0)
     with pytest.raises(ValueError, match="validation_trial must be one of swing_up, tracking"):
         TrainConfig(validation_trial="step")
+
+
+def test_the_validation_bench_times_a_run_keeping_each_actor(capsys):
+    seconds = bench.bench_validation(0.05, 0.02, "short_rod")
+    assert set(seconds) == {"last", "validated"} and all(s > 0 for s in seconds.values())
+    said = capsys.readouterr().out
+    assert said.count("actor.safetensors: the actor of minute ") == 1  # the validated run's
+    assert "0.05 simulated min of short_rod, a trial every 0.02 min" in said
+    assert f"validated{seconds['validated']:>14.1f}" in said and "the validation adds " in said
