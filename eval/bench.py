@@ -211,6 +211,12 @@ def bench_recording(minutes: float) -> dict[str, float]:
     return {"ours_s": ours_s, "baseline_s": baseline_s, "peak_bytes": peak_bytes}
 
 
+def _add_minutes(parser: argparse.ArgumentParser, default: float, what="simulated minutes") -> None:
+    """A benchmark's --minutes option: how much it simulates or reads."""
+    help_text = f"{what} (default {default:g})"
+    parser.add_argument("--minutes", type=positive(float), default=default, help=help_text)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m eval.bench",
@@ -226,25 +232,19 @@ def main(argv: list[str] | None = None) -> None:
         "--repeats", type=positive(int), default=3, help="timings, best is kept (default 3)"
     )
     train = sub.add_parser("train", help="training steps/s of twin.train vs SB3 DDPG")
-    train.add_argument(
-        "--minutes", type=positive(float), default=2.0, help="simulated minutes (default 2)"
-    )
+    _add_minutes(train, 2.0)
     train.add_argument(
         "--sb3-steps", type=positive(int), default=2000, help="SB3 steps timed (default 2000)"
     )
     train.add_argument("--model", default="long_rod", help="model (default long_rod)")
     validation = sub.add_parser("validation", help="a run keeping its validated actor vs last")
-    validation.add_argument(
-        "--minutes", type=positive(float), default=5.0, help="simulated minutes (default 5)"
-    )
+    _add_minutes(validation, 5.0)
     validation.add_argument(
         "--eval-every", type=positive(float), default=1.0, help="minutes (default 1)"
     )
     validation.add_argument("--model", default="short_rod", help="model (default short_rod)")
     recording = sub.add_parser("recording", help="reading an hour's CAN log vs frame by frame")
-    recording.add_argument(
-        "--minutes", type=positive(float), default=60.0, help="of traffic (default 60)"
-    )
+    _add_minutes(recording, 60.0, "minutes of traffic")
     args = parser.parse_args(argv)
     with user_errors_reported(sub.choices[args.what]):  # as its parser's errors: "… train: error"
         if args.what == "env":
