@@ -49,7 +49,14 @@ from twin import models, train
 from twin.cli import number, positive, user_errors_reported
 from twin.figures import save_figure
 from twin.files import LOGS_DIR, write_text_atomically
-from twin.x_ref import X_REF_REACHED_S, X_REF_STEP, X_REF_STEP_SETTLED_S, X_REF_STEP_TRIAL_S
+from twin.x_ref import (
+    X_REF_REACHED_S,
+    X_REF_STEP,
+    X_REF_STEP_SETTLED_S,
+    X_REF_STEP_TRIAL_S,
+    followed_step,
+    reached_x_ref,
+)
 
 DEFAULT_OUT = LOGS_DIR / "study"
 
@@ -201,7 +208,7 @@ def success_table(agents: list[dict]) -> list[dict]:
                 "median_safeguard_activations": {k: _median(v) for k, v in activations.items()},
                 "share_without_safeguard_use": unguarded / len(runs),
                 "median_rms_x_error_m": _median([f["rms_x_error_m"] for f in finals]),
-                "at_x_ref": sum(t is not None and t <= X_REF_REACHED_S for t in to_x_ref),
+                "at_x_ref": sum(map(reached_x_ref, to_x_ref)),
                 "median_time_to_x_ref_after_swing_up_s": _median(to_x_ref),
                 "held_without_safeguards": sum(
                     a["final_trial_without_safeguards"]["held"] for a in runs
@@ -223,11 +230,8 @@ def to_x_ref_after_swing_up_s(trial: dict) -> float | None:
 
 
 def _followed(step: dict | None) -> bool:
-    """Whether an x_ref step settled within ``X_REF_STEP_SETTLED_S`` with the pole kept up."""
-    if step is None:
-        return False
-    settled_s = step["settling_time_s"]
-    return step["pole_up"] and settled_s is not None and settled_s <= X_REF_STEP_SETTLED_S
+    """Whether an x_ref step (None: the trial ended before it) counts as followed."""
+    return step is not None and followed_step(step["settling_time_s"], step["pole_up"])
 
 
 def _or_dash(value: float | None, scale: float = 1.0, digits: int = 2) -> str:

@@ -32,13 +32,7 @@ import twin
 from twin import boxes
 from twin.config import ControlConfig
 from twin.trial import UPRIGHT_RAD, Policy, Trial, run_trial, swing_up_time_s
-from twin.x_ref import (
-    X_REF_REACHED_S,
-    X_REF_STEP,
-    X_REF_STEP_SETTLED_S,
-    X_REF_STEP_TRIAL_S,
-    settles_at,
-)
+from twin.x_ref import X_REF_STEP, X_REF_STEP_TRIAL_S, followed_step, reached_x_ref, settles_at
 
 #: What a run keeps as its actor.safetensors: the last actor, or the validated one.
 KEEP_ACTORS = ("last", "validated")
@@ -139,22 +133,22 @@ class Validation:
 
 def tracks_x_ref(trial: Trial, swing_up_s: float) -> bool:
     """Whether a trial of ``X_REF_STEP`` swung up at ``swing_up_s`` meets issue 13's tracking:
-    the cart within ±1 cm of x_ref from ``X_REF_REACHED_S`` after the swing-up to the step,
-    and the step settled to ±1 cm within ``X_REF_STEP_SETTLED_S`` with the pole up."""
+    the cart at x_ref (twin.x_ref.reached_x_ref) between the swing-up and the step, and the
+    step followed (twin.x_ref.followed_step)."""
     step_s = X_REF_STEP.times_s[1]
     swing_up, step = np.searchsorted(trial.t_s, (swing_up_s, step_s))
     if step >= len(trial.t_s):
         return False
     error_m = trial.x_m - trial.x_ref_m
-    reached = settles_at(error_m[swing_up:step])
-    settled = settles_at(error_m[step:])
-    return bool(
-        reached is not None
-        and trial.t_s[swing_up + reached] - swing_up_s <= X_REF_REACHED_S
-        and settled is not None
-        and trial.t_s[step + settled] - step_s <= X_REF_STEP_SETTLED_S
-        and np.all(np.abs(trial.theta_rad[step:]) < UPRIGHT_RAD)
-    )
+
+    def seconds_until_settled(start: int, end: int | None, from_s: float) -> float | None:
+        settle = settles_at(error_m[start:end])
+        return None if settle is None else float(trial.t_s[start + settle] - from_s)
+
+    reached_s = seconds_until_settled(swing_up, step, swing_up_s)
+    settled_s = seconds_until_settled(step, None, step_s)
+    pole_up = bool(np.all(np.abs(trial.theta_rad[step:]) < UPRIGHT_RAD))
+    return reached_x_ref(reached_s) and followed_step(settled_s, pole_up)
 
 
 @dataclass(frozen=True)

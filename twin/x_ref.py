@@ -107,6 +107,18 @@ def settles_at(error_m: np.ndarray, band_m: float = X_REF_BAND_M) -> int | None:
     return int(outside[-1] + 1) if len(outside) else 0
 
 
+def reached_x_ref(after_swing_up_s: float | None) -> bool:
+    """Whether a cart that came to stay in the band ``after_swing_up_s`` after the swing-up
+    (None: never) counts as at x_ref."""
+    return after_swing_up_s is not None and after_swing_up_s <= X_REF_REACHED_S
+
+
+def followed_step(settling_time_s: float | None, pole_up: bool) -> bool:
+    """Whether a step that settled to the band in ``settling_time_s`` (None: never), the pole
+    up throughout or not, counts as followed."""
+    return pole_up and settling_time_s is not None and settling_time_s <= X_REF_STEP_SETTLED_S
+
+
 def schedule_argument(text: str) -> XRefSchedule:
     """An argparse ``type=``: an x_ref schedule, or the parser's error saying what is allowed."""
     try:
