@@ -166,3 +166,14 @@ def test_the_fast_tracking_recipe_is_the_fast_one_with_the_tracking_ones_options
     named = train.new_run(parser, train.parse_args(parser, ["--config", "fast_tracking"]))
     assert named == train.new_run(parser, train.parse_args(parser, studied))
     assert named[2].obs_dim == 9 and recipes.NAMED["fast"]["train"]["minutes"] == 3.0
+
+
+def test_the_validated_tracking_recipe_is_the_studied_fast_tracking_command_line():
+    parser = train.build_parser()
+    studied = ["--config", "fast_tracking", "--minutes", "20", "--eval-every", "1"]
+    studied += ["--keep-actor", "validated", "--validation-box", "model"]
+    studied += ["--validation-trial", "tracking"]
+    named = train.new_run(parser, train.parse_args(parser, ["--config", "validated_tracking"]))
+    assert named == train.new_run(parser, train.parse_args(parser, studied))
+    assert recipes.NAMED["fast_tracking"]["train"]["minutes"] == 10.0
+    assert named[1].keep_actor == "validated" and named[1].validation_trial == "tracking"

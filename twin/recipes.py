@@ -55,8 +55,11 @@ Recipe = dict[str, dict[str, object]]
 #: step, 3-step returns and mirrored replay (agents/README.md, "Short runs"), a checkpoint
 #: every minute (a run stopped on the rig loses at most one; the checkpoints change nothing).
 #: ``fast_tracking``: the fast one with the tracking one's reward, observation and practice,
-#: learnt in 10 simulated minutes: the closest to issue 13's targets so far (README, "Reward
-#: options, safeguards and x_ref").
+#: learnt in 10 simulated minutes (README, "Reward options, safeguards and x_ref").
+#: ``validated_tracking``: the fast tracking one for 20 simulated minutes, keeping of its actors
+#: at each minute's evaluation the one that does best in issue 13's x_ref step trial on the
+#: model, from eight starts near hanging rest (twin.validation): the closest to issue 13's
+#: targets so far (README, "Keeping the validated actor").
 FAST: Recipe = {
     "train": {
         "randomize": "default",
@@ -72,16 +75,28 @@ TRACKING: Recipe = {
     "agent": {"gamma": 0.98},
     "control": {"reward": "guarded_tracking", "observation": "integral"},
 }
+FAST_TRACKING: Recipe = {
+    "train": FAST["train"] | TRACKING["train"] | {"minutes": 10.0},
+    "agent": FAST["agent"] | TRACKING["agent"],
+    "control": FAST["control"] | TRACKING["control"],
+}
+VALIDATED_TRACKING: Recipe = FAST_TRACKING | {
+    "train": FAST_TRACKING["train"]
+    | {
+        "minutes": 20.0,
+        "eval_every_minutes": 1.0,
+        "keep_actor": "validated",
+        "validation_box": "model",
+        "validation_trial": "tracking",
+    }
+}
 NAMED: dict[str, Recipe] = {
     "report": {"train": {}, "agent": {}, "control": {}},
     "robust": {"train": {"randomize": "default"}, "agent": {"gamma": 0.98}, "control": {}},
     "tracking": TRACKING,
     "fast": FAST,
-    "fast_tracking": {
-        "train": FAST["train"] | TRACKING["train"] | {"minutes": 10.0},
-        "agent": FAST["agent"] | TRACKING["agent"],
-        "control": FAST["control"] | TRACKING["control"],
-    },
+    "fast_tracking": FAST_TRACKING,
+    "validated_tracking": VALIDATED_TRACKING,
 }
 #: The recipe of a run that names none.
 DEFAULT = "fast"
