@@ -27,9 +27,14 @@ INF = math.inf
 
 
 def test_a_score_is_the_median_of_its_times_a_failure_counting_as_never():
-    score = ValidationScore((1.2, INF, 1.0, 1.6, INF))
+    score = ValidationScore((1.2, INF, 1.0, 1.6, INF), ("x_ref", "safeguard"))
     assert score.median_s == 1.6 and score.failed == 2
-    assert score.to_dict() == {"median_swing_up_time_s": 1.6, "failed": 2, "rigs": 5}
+    assert score.to_dict() == {
+        "median_swing_up_time_s": 1.6,
+        "failed": 2,
+        "rigs": 5,
+        "failed_by": {"safeguard": 1, "x_ref": 1},
+    }
     most_failed = ValidationScore((1.0, INF, INF))
     assert math.isinf(most_failed.median_s)
     assert most_failed.to_dict()["median_swing_up_time_s"] is None
@@ -72,7 +77,7 @@ def test_the_reference_swings_up_on_every_rig_and_doing_nothing_fails_on_all():
     assert swung.failed == 0 and all(1.0 < t < 4.0 for t in swung.times_s)
     assert validation.score(reference) == swung  # noise-free trials: the same again
     idle = validation.score(lambda features: np.zeros(1))
-    assert idle.failed == 2
+    assert idle.failed == 2 and idle.failures == ("not_held", "not_held")
 
 
 def test_validation_on_the_model_starts_each_trial_elsewhere_and_there_every_time():
@@ -162,7 +167,7 @@ def test_tracking_validation_fails_trials_that_hold_the_pole_beside_x_ref():
         return reference(shifted)
 
     assert swing_up.score(beside).failed == 0
-    assert tracking.score(beside).failed == 3
+    assert tracking.score(beside).failures == ("x_ref",) * 3
 
 
 def test_a_validated_run_keeps_the_actor_that_scored_best_and_the_last_beside_it(
@@ -200,7 +205,8 @@ def test_a_validated_run_keeps_the_actor_that_scored_best_and_the_last_beside_it
         for key, want in named_views("actor", sizes, snapshot).items():
             np.testing.assert_array_equal(found[key], want, err_msg=f"{name} {key}")
     (line,) = [json.loads(text) for text in (tmp_path / "metrics.jsonl").read_text().splitlines()]
-    assert line["eval"]["validation"] == {"median_swing_up_time_s": 3.0, "failed": 0, "rigs": 3}
+    expected = {"median_swing_up_time_s": 3.0, "failed": 0, "rigs": 3, "failed_by": {}}
+    assert line["eval"]["validation"] == expected
     assert line["eval"]["kept_minute"] == pytest.approx(0.06)
 
 
@@ -258,3 +264,35 @@ def test_the_validation_bench_times_a_run_keeping_each_actor(capsys):
     assert said.count("actor.safetensors: the actor of minute ") == 1  # the validated run's
     assert "0.05 simulated min of short_rod, a trial every 0.02 min" in said
     assert f"validated{seconds['validated']:>14.1f}" in said and "the validation adds " in said
+
+
+@pytest.mark.parametrize(
+    ("changes", "failure"),
+    [
+        ({}, None),
+        ({"safeguard": 10.0}, "safeguard"),  # a safeguard acted once, at 10 s
+        ({"x_m": 12.0}, "x_ref"),  # the cart 2 cm off x_ref from 12 s on: the step not followed
+        ({"x_m": 12.0, "safeguard": 10.0}, "safeguard"),  # the earlier of the two judged
+        ({"theta_rad": 0.0, "safeguard": 10.0}, "not_held"),  # the pole never up
+        ({"hard_limit_hit": True, "safeguard": 10.0}, "hard_limit"),
+    ],
+)
+def test_a_failed_trial_is_named_by_the_first_failure_judged(
+    stepped_reference, monkeypatch, changes, failure
+):
+    trial, swing_up_s = stepped_reference
+    for series, from_s in changes.items():
+        if series == "hard_limit_hit":
+            trial = dataclasses.replace(trial, hard_limit_hit=True)
+        elif series == "safeguard":
+            trial = altered(trial, "safeguard", from_s, from_s + 0.01, 1.0)
+        else:
+            trial = altered(trial, series, from_s, 99.0, {"x_m": 0.02, "theta_rad": 3.0}[series])
+    monkeypatch.setattr("twin.validation.run_trial", lambda env, policy, seconds: trial)
+    control = ControlConfig(observation="report")
+    validation = Validation(
+        "short_rod", control, MODEL, 1, 20.0, np.random.SeedSequence(0), "tracking"
+    )
+    score = validation.score(lambda features: np.zeros(1))
+    assert score.failures == (() if failure is None else (failure,))
+    assert score.times_s == ((swing_up_s,) if failure is None else (INF,))

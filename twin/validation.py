@@ -42,14 +42,19 @@ DEFAULT_BOX = "default"
 MODEL = "model"
 #: What a validation trial judges: the swing-up (held, no safeguard), or that and the tracking.
 VALIDATION_TRIALS = ("swing_up", "tracking")
+#: Why a validation trial fails, judged in this order: the pole not held, the hard limit hit,
+#: a safeguard acting, or (the tracking trial) the cart not at x_ref or the step not followed.
+FAILURES = ("not_held", "hard_limit", "safeguard", "x_ref")
 
 
 @dataclass(frozen=True)
 class ValidationScore:
     """The trials of one actor: per rig its swing-up time, inf if it failed (not held, or a
-    safeguard acted: issue 13 asks for both); their median, and how many failed."""
+    safeguard acted: issue 13 asks for both); their median, and how many failed; and why each
+    failed trial failed (``FAILURES``, in the rigs' order), to tell what keeps actors out."""
 
     times_s: tuple[float, ...]
+    failures: tuple[str, ...] = ()
 
     @property
     def median_s(self) -> float:
@@ -69,6 +74,9 @@ class ValidationScore:
             "median_swing_up_time_s": None if math.isinf(median) else median,
             "failed": self.failed,
             "rigs": len(self.times_s),
+            "failed_by": {
+                why: self.failures.count(why) for why in FAILURES if why in self.failures
+            },
         }
 
 
@@ -115,20 +123,28 @@ class Validation:
 
     def score(self, policy: Policy) -> ValidationScore:
         """The trials of ``policy`` on every rig, each from its start."""
-        times_s = []
+        times_s, failures = [], []
         for env, start in zip(self.envs, self._starts, strict=True):
             env.task.random.set_state(start)
-            times_s.append(self._time_s(env, policy))
-        return ValidationScore(tuple(times_s))
+            swing_up_s, failure = self._judge(env, policy)
+            times_s.append(swing_up_s if failure is None else math.inf)
+            if failure is not None:
+                failures.append(failure)
+        return ValidationScore(tuple(times_s), tuple(failures))
 
-    def _time_s(self, env, policy: Policy) -> float:
+    def _judge(self, env, policy: Policy) -> tuple[float, str | None]:
+        """The trial's swing-up time and why it failed (one of ``FAILURES``), or None."""
         trial = run_trial(env, policy, self.seconds)
         swing_up_s, held = swing_up_time_s(trial.t_s, trial.theta_rad)
-        if not held or trial.hard_limit_hit or np.any(trial.safeguard != 0):
-            return math.inf
+        if not held:
+            return swing_up_s, "not_held"
+        if trial.hard_limit_hit:
+            return swing_up_s, "hard_limit"
+        if np.any(trial.safeguard != 0):
+            return swing_up_s, "safeguard"
         if self.tracking and not tracks_x_ref(trial, swing_up_s):
-            return math.inf
-        return swing_up_s
+            return swing_up_s, "x_ref"
+        return swing_up_s, None
 
 
 def tracks_x_ref(trial: Trial, swing_up_s: float) -> bool:
@@ -163,11 +179,19 @@ class KeptActor:
     def to_state(self) -> dict:
         """For a checkpoint (twin.snapshot.save_state: JSON values and arrays)."""
         times_s = np.array(self.score.times_s)
-        return {"minute": self.minute, "times_s": times_s, "snapshot": self.snapshot}
+        failures = list(self.score.failures)
+        return {
+            "minute": self.minute,
+            "times_s": times_s,
+            "failures": failures,
+            "snapshot": self.snapshot,
+        }
 
     @classmethod
     def from_state(cls, state: dict) -> KeptActor:
-        score = ValidationScore(tuple(float(t) for t in state["times_s"]))
+        """A checkpoint's kept actor (one written before failures were kept has none)."""
+        times_s = tuple(float(t) for t in state["times_s"])
+        score = ValidationScore(times_s, tuple(state.get("failures", ())))
         return cls(state["minute"], score, state["snapshot"])
 
 
