@@ -33,7 +33,7 @@ SWING_UP_BOUND_S = {
     ("short_rod", "short_rod"): 2.0,  # measured 1.74 s
     ("any_rod", "long_rod"): 3.9,  # measured 3.56 s
     ("any_rod", "short_rod"): 2.8,  # measured 2.54 s
-    ("long_rod_tracking", "long_rod"): 3.0,  # measured 2.80 s
+    ("long_rod_tracking", "long_rod"): 2.9,  # measured 2.64 s
     ("short_rod_tracking", "short_rod"): 1.3,  # measured 1.10 s
 }
 #: The start of each shipped policy's card command: its recipe and the model it trained on.
@@ -41,7 +41,9 @@ COMMANDS = {
     "long_rod": "python -m twin.train --config robust --model long_rod --seed ",
     "short_rod": "python -m twin.train --config report --model short_rod --seed ",
     "any_rod": "python -m twin.train --config report --model long_rod --seed ",
-    "long_rod_tracking": "python -m twin.train --config fast_tracking --model long_rod --seed ",
+    "long_rod_tracking": (
+        "python -m twin.train --config validated_tracking --model long_rod --seed "
+    ),
     "short_rod_tracking": "python -m twin.train --config tracking --model short_rod --seed ",
 }
 #: The tracking policies (issue 13): bounds on what they do beyond swinging up (measured
@@ -49,9 +51,9 @@ COMMANDS = {
 #: x_ref, and the settling time of eval.study's 0.1 m x_ref step; neither uses a safeguard.
 TRACKING_BOUNDS = {
     "long_rod_tracking": {
-        "rms_x_error_m": 0.007,  # 0.52 cm
-        "to_x_ref_after_swing_up_s": 1.0,  # 0.28 s
-        "step_settling_time_s": 1.2,  # 0.80 s
+        "rms_x_error_m": 0.004,  # 0.19 cm
+        "to_x_ref_after_swing_up_s": 1.0,  # 0.32 s
+        "step_settling_time_s": 2.2,  # 1.72 s
     },
     "short_rod_tracking": {
         "rms_x_error_m": 0.005,  # 0.34 cm
