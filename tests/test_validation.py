@@ -20,7 +20,7 @@ from twin import train
 from twin.config import ControlConfig
 from twin.trainer import DirectSource, TrainConfig, Trainer
 from twin.trial import swing_up_time_s
-from twin.validation import MODEL, Validation, ValidationScore, tracks_x_ref
+from twin.validation import MODEL, KeptActor, Validation, ValidationScore, tracks_x_ref
 from twin.x_ref import X_REF_STEP, X_REF_STEP_TRIAL_S
 
 INF = math.inf
@@ -296,3 +296,13 @@ def test_a_failed_trial_is_named_by_the_first_failure_judged(
     score = validation.score(lambda features: np.zeros(1))
     assert score.failures == (() if failure is None else (failure,))
     assert score.times_s == ((swing_up_s,) if failure is None else (INF,))
+
+
+def test_a_kept_actor_comes_back_from_its_state_with_why_its_trials_failed():
+    score = ValidationScore((1.2, INF, 1.0), ("safeguard",))
+    kept = KeptActor(3.5, score, np.arange(4.0))
+    again = KeptActor.from_state(kept.to_state())
+    assert (again.minute, again.score) == (3.5, score)
+    np.testing.assert_array_equal(again.snapshot, kept.snapshot)
+    older = {k: v for k, v in kept.to_state().items() if k != "failures"}  # before failures
+    assert KeptActor.from_state(older).score == ValidationScore((1.2, INF, 1.0))
