@@ -170,7 +170,7 @@ def test_the_fast_tracking_recipe_is_the_fast_one_with_the_tracking_ones_options
 
 def test_the_validated_tracking_recipe_is_the_studied_fast_tracking_command_line():
     parser = train.build_parser()
-    studied = ["--config", "fast_tracking", "--minutes", "20", "--eval-every", "1"]
+    studied = ["--config", "fast_tracking", "--minutes", "20", "--eval-every", "0.5"]
     studied += ["--keep-actor", "validated", "--validation-box", "model"]
     studied += ["--validation-trial", "tracking"]
     named = train.new_run(parser, train.parse_args(parser, ["--config", "validated_tracking"]))

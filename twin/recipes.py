@@ -57,9 +57,9 @@ Recipe = dict[str, dict[str, object]]
 #: ``fast_tracking``: the fast one with the tracking one's reward, observation and practice,
 #: learnt in 10 simulated minutes (README, "Reward options, safeguards and x_ref").
 #: ``validated_tracking``: the fast tracking one for 20 simulated minutes, keeping of its actors
-#: at each minute's evaluation the one that does best in issue 13's x_ref step trial on the
-#: model, from eight starts near hanging rest (twin.validation): the closest to issue 13's
-#: targets so far (README, "Keeping the validated actor").
+#: at evaluations every half minute the one that does best in issue 13's x_ref step trial on
+#: the model, from eight starts near hanging rest (twin.validation): the recipe that meets
+#: issue 13's targets on both rods (README, "Keeping the validated actor").
 FAST: Recipe = {
     "train": {
         "randomize": "default",
@@ -84,7 +84,7 @@ VALIDATED_TRACKING: Recipe = FAST_TRACKING | {
     "train": FAST_TRACKING["train"]
     | {
         "minutes": 20.0,
-        "eval_every_minutes": 1.0,
+        "eval_every_minutes": 0.5,
         "keep_actor": "validated",
         "validation_box": "model",
         "validation_trial": "tracking",
