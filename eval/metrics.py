@@ -38,7 +38,7 @@ from twin.config import ControlConfig
 from twin.reward import Region
 from twin.safeguard import Safeguard, count_activations
 from twin.trial import UPRIGHT_RAD, Trial, swing_up_time_s
-from twin.x_ref import settles_at
+from twin.x_ref import settling_time_s
 
 #: Region A's band about upright, θ_thresh of the report's Tab. symbollist [rad].
 REGION_A_RAD = ControlConfig().theta_thresh_rad
@@ -81,9 +81,9 @@ def trial_metrics(trial: Trial) -> dict:
     x_error = trial.x_m[start:stop] - trial.x_ref_m[start:stop]
     metrics["rms_x_error_m"] = float(np.sqrt(np.mean(x_error**2)))
     metrics["rms_theta_rad"] = float(np.sqrt(np.mean(trial.theta_rad[start:stop] ** 2)))
-    settle = settles_at(trial.x_m[start:] - trial.x_ref_m[start:])
-    if settle is not None:
-        metrics["time_to_x_ref_s"] = float(trial.t_s[start + settle])
+    to_x_ref_s = settling_time_s(trial.t_s[start:], trial.x_m[start:] - trial.x_ref_m[start:], 0.0)
+    if to_x_ref_s is not None:
+        metrics["time_to_x_ref_s"] = to_x_ref_s
     return metrics
 
 
@@ -119,15 +119,14 @@ def x_ref_steps(trial: Trial) -> list[dict]:
     for start, end in zip(starts, ends, strict=True):
         before, after = float(x_ref[start - 1]), float(x_ref[start])
         error = trial.x_m[start:end] - after
-        settle = settles_at(error)
         overshoot_m = max(float(np.max(error * np.sign(after - before))), 0.0)
         steps.append(
             {
                 "t_s": float(trial.t_s[start]),
                 "from_m": before,
                 "to_m": after,
-                "settling_time_s": (
-                    None if settle is None else float(trial.t_s[start + settle] - trial.t_s[start])
+                "settling_time_s": settling_time_s(
+                    trial.t_s[start:end], error, float(trial.t_s[start])
                 ),
                 "overshoot_m": overshoot_m,
                 "overshoot_percent": 100 * overshoot_m / abs(after - before),

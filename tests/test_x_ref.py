@@ -7,7 +7,7 @@ import pytest
 import twin
 from twin.snapshot import get_env_state, set_env_state
 from twin.trial import run_trial
-from twin.x_ref import PracticeSteps, XRefSchedule, settles_at
+from twin.x_ref import PracticeSteps, XRefSchedule, settles_at, settling_time_s
 
 PRACTICE = PracticeSteps(range_m=0.1, hold_s=0.2)
 
@@ -124,3 +124,9 @@ def test_a_practice_beyond_x_safe_is_refused():
 )
 def test_settling_is_from_the_last_excursion_out_of_the_band_on(error_m, index):
     assert settles_at(np.array(error_m)) == index
+
+
+def test_a_settling_time_counts_from_the_given_instant_to_the_settled_sample():
+    t_s = np.array([12.0, 12.02, 12.04, 12.06])
+    assert settling_time_s(t_s, np.array([0.05, -0.02, 0.01, 0.0]), 11.5) == pytest.approx(0.54)
+    assert settling_time_s(t_s, np.array([0.0, 0.02, 0.0, -0.011]), 11.5) is None

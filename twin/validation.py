@@ -32,7 +32,13 @@ import twin
 from twin import boxes
 from twin.config import ControlConfig
 from twin.trial import UPRIGHT_RAD, Policy, Trial, run_trial, swing_up_time_s
-from twin.x_ref import X_REF_STEP, X_REF_STEP_TRIAL_S, followed_step, reached_x_ref, settles_at
+from twin.x_ref import (
+    X_REF_STEP,
+    X_REF_STEP_TRIAL_S,
+    followed_step,
+    reached_x_ref,
+    settling_time_s,
+)
 
 #: What a run keeps as its actor.safetensors: the last actor, or the validated one.
 KEEP_ACTORS = ("last", "validated")
@@ -155,14 +161,9 @@ def tracks_x_ref(trial: Trial, swing_up_s: float) -> bool:
     swing_up, step = np.searchsorted(trial.t_s, (swing_up_s, step_s))
     if step >= len(trial.t_s):
         return False
-    error_m = trial.x_m - trial.x_ref_m
-
-    def seconds_until_settled(start: int, end: int | None, from_s: float) -> float | None:
-        settle = settles_at(error_m[start:end])
-        return None if settle is None else float(trial.t_s[start + settle] - from_s)
-
-    reached_s = seconds_until_settled(swing_up, step, swing_up_s)
-    settled_s = seconds_until_settled(step, None, step_s)
+    t_s, error_m = trial.t_s, trial.x_m - trial.x_ref_m
+    reached_s = settling_time_s(t_s[swing_up:step], error_m[swing_up:step], swing_up_s)
+    settled_s = settling_time_s(t_s[step:], error_m[step:], step_s)
     pole_up = bool(np.all(np.abs(trial.theta_rad[step:]) < UPRIGHT_RAD))
     return reached_x_ref(reached_s) and followed_step(settled_s, pole_up)
 

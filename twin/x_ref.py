@@ -107,6 +107,13 @@ def settles_at(error_m: np.ndarray, band_m: float = X_REF_BAND_M) -> int | None:
     return int(outside[-1] + 1) if len(outside) else 0
 
 
+def settling_time_s(t_s: np.ndarray, error_m: np.ndarray, from_s: float) -> float | None:
+    """Seconds from ``from_s`` to the instant (of ``t_s``) from which ``error_m`` stays in the
+    band (``settles_at``); None if it does not settle."""
+    settle = settles_at(error_m)
+    return None if settle is None else float(t_s[settle] - from_s)
+
+
 def reached_x_ref(after_swing_up_s: float | None) -> bool:
     """Whether a cart that came to stay in the band ``after_swing_up_s`` after the swing-up
     (None: never) counts as at x_ref."""
