@@ -34,7 +34,7 @@ SWING_UP_BOUND_S = {
     ("any_rod", "long_rod"): 3.9,  # measured 3.56 s
     ("any_rod", "short_rod"): 2.8,  # measured 2.54 s
     ("long_rod_tracking", "long_rod"): 2.9,  # measured 2.64 s
-    ("short_rod_tracking", "short_rod"): 1.3,  # measured 1.10 s
+    ("short_rod_tracking", "short_rod"): 1.3,  # measured 1.08 s
 }
 #: The start of each shipped policy's card command: its recipe and the model it trained on.
 COMMANDS = {
@@ -44,7 +44,9 @@ COMMANDS = {
     "long_rod_tracking": (
         "python -m twin.train --config validated_tracking --model long_rod --seed "
     ),
-    "short_rod_tracking": "python -m twin.train --config tracking --model short_rod --seed ",
+    "short_rod_tracking": (
+        "python -m twin.train --config validated_tracking --model short_rod --seed "
+    ),
 }
 #: The tracking policies (issue 13): bounds on what they do beyond swinging up (measured
 #: values in the comments): RMS |x − x_ref| upright, the time from swing-up to within ±1 cm of
@@ -56,9 +58,9 @@ TRACKING_BOUNDS = {
         "step_settling_time_s": 2.2,  # 1.72 s
     },
     "short_rod_tracking": {
-        "rms_x_error_m": 0.005,  # 0.34 cm
-        "to_x_ref_after_swing_up_s": 1.0,  # 0.62 s
-        "step_settling_time_s": 1.5,  # 1.20 s
+        "rms_x_error_m": 0.007,  # 0.53 cm
+        "to_x_ref_after_swing_up_s": 1.0,  # 0.34 s
+        "step_settling_time_s": 1.0,  # 0.58 s
     },
 }
 
