@@ -145,8 +145,9 @@ def sb3_steps_per_second(steps: int, model: str) -> float:
 
 
 def write_traffic(path: Path, steps: int) -> int:
-    """A log of ``steps`` control steps of well-formed DSP traffic (a swing-like x, θ; every
-    step frame, a heartbeat every fifth step); returns the number of frames."""
+    """A log of ``steps`` control steps of well-formed DSP traffic (a swing-like x, θ; the
+    report observation's step frames, a heartbeat every fifth step); returns the number of
+    frames."""
     frames_written = 0
     with can.Logger(path) as logger:
         for k in range(steps):
@@ -155,7 +156,7 @@ def write_traffic(path: Path, steps: int) -> int:
                 protocol.encode(
                     name, {"Step": k % protocol.STEP_MODULO} | (measured if i == 0 else {})
                 )
-                for i, name in enumerate(protocol.STEP_FRAMES)
+                for i, name in enumerate(protocol.step_frames("report"))
             ]
             if k % 5 == 0:
                 frames.append(protocol.encode("DspHeartbeat", {"Counter": (k // 5) % 256}))

@@ -5,7 +5,9 @@ consecutive steps; every actor the DSP switches to against a set the ECD sent.
 """
 
 import dataclasses
+import hashlib
 import logging
+import math
 import re
 import threading
 import time
@@ -45,9 +47,12 @@ QUANTUM = 3e-4  # the step frames' resolution, in observation units
 class Harness:
     """A link plus what the DSP did each step, the sets the ECD sent, what the ECD learnt."""
 
-    def __init__(self, config=FAST, agent_config=SMALL):
-        self.env = twin.make_env("short_rod", seed=0, time_limit_s=float("inf"))
-        self.link = Link(self.env, DDPG(agent_config), config=config)
+    def __init__(self, config=FAST, agent_config=SMALL, control=ControlConfig(), **env_options):
+        env_options = {"seed": 0} | env_options
+        self.env = twin.make_env(
+            "short_rod", config=control, time_limit_s=float("inf"), **env_options
+        )
+        self.link = Link(self.env, DDPG(agent_config), control, config)
         self.truth = {}  # (boot, k) -> (o_k, a_k, r_{k+1})
         self.sent = {}  # version -> parameters as the DSP should receive them
         self.formats = {}  # version -> Format it was sent in
@@ -140,6 +145,99 @@ def test_a_clean_link_learns_from_every_step_and_runs_every_set_sent(harness):
     assert [v for _, v in h.switches] == list(range(1, len(h.switches) + 1))
     assert len(h.switches) >= 10
     assert h.link.ecd.agent.update_count == h.link.ecd.step - SMALL.batch_size + 1
+
+
+#: The integral observation, and a start (short rod, seed 2, anywhere) near upright 9.5 cm
+#: from x_ref: I_k moves for some 30 steps while the pole falls (0 before and after).
+INTEGRAL = ControlConfig(observation="integral")
+NEAR_UPRIGHT = {"seed": 2, "anywhere_share": 1.0}
+
+
+def test_with_the_integral_observation_the_learner_sees_the_i_the_dsps_actor_saw(harness):
+    h = harness(
+        control=INTEGRAL, agent_config=dataclasses.replace(SMALL, obs_dim=9), **NEAR_UPRIGHT
+    )
+    ticks = h.run(2.0)
+    h.check_transitions()  # all nine features within the frames' resolution
+    trained = sum(t.mode is Mode.TRAIN for t in ticks)
+    assert trained > 80 and len(h.learnt) >= trained - 2
+    ninth = np.array([t.observation[8] for t in h.learnt])
+    seen = np.array([h.truth[(t.boot, t.step)][0][8] for t in h.learnt])
+    assert np.count_nonzero(seen) > 10  # I_k moved while the transitions were learnt
+    np.testing.assert_allclose(ninth, seen, rtol=2**-24, atol=0)  # I_k as a float32
+
+
+def dsp_frames(dsp, ecd_bus, ticks):
+    """What ``dsp`` sends in ``ticks`` control steps (stop mode: no ECD), in the order sent,
+    and the I_k of the state each step starts from."""
+    frames, integrals = [], []
+    for k in range(ticks):
+        integrals.append(dsp.env.task.x_error_integral_m_s)
+        dsp.tick(0.02 * k)
+        frames.extend(iter(lambda: ecd_bus.recv(0.0), None))
+    return frames, integrals
+
+
+@pytest.fixture
+def virtual_pair():
+    """Two nodes on one python-can virtual channel, shut down afterwards."""
+    channel = f"integral-{time.monotonic_ns()}"
+    buses = [can.Bus(interface="virtual", channel=channel) for _ in range(2)]
+    yield buses
+    for bus in buses:
+        bus.shutdown()
+
+
+@pytest.mark.parametrize("observation", ["report", "integral"])
+def test_the_dsp_sends_dsp_integral_with_its_i_only_with_the_integral_observation(
+    virtual_pair, observation
+):
+    dsp_bus, ecd_bus = virtual_pair
+    control = ControlConfig(observation=observation)
+    env = twin.make_env("short_rod", config=control, time_limit_s=float("inf"), **NEAR_UPRIGHT)
+    dsp = DSP(dsp_bus, env, dataclasses.replace(SMALL, obs_dim=control.obs_dim), control)
+    frames, integrals = dsp_frames(dsp, ecd_bus, 50)
+    state, command = protocol.state_frames(observation), protocol.COMMAND_FRAMES
+    copies = DSPConfig().step_frame_copies
+    decoded = [protocol.decode(frame) for frame in frames]
+    step = [(name, signals) for name, signals in decoded if name in protocol.STEP_FRAMES]
+    per_step = (len(state) + len(command)) * copies
+    assert len(step) == 50 * per_step
+    for k in range(50):
+        sent = step[k * per_step : (k + 1) * per_step]
+        assert [name for name, _ in sent] == [*state * copies, *command * copies]
+        assert {signals["Step"] for _, signals in sent} == {k}
+        carried = [signals["I"] for name, signals in sent if name == "DspIntegral"]
+        sends_integral = "DspIntegral" in state
+        assert carried == ([float(np.float32(integrals[k]))] * copies if sends_integral else [])
+    assert sends_integral == (observation == "integral")
+    assert np.count_nonzero(integrals) > 10 or observation == "report"  # I_k moved
+
+
+def test_a_report_runs_step_frames_are_as_before_dsp_integral_bit_for_bit(virtual_pair):
+    """The DSP's step frames of 100 steps in excite mode (the command a sine), against the
+    digest of those it sent before DspIntegral existed."""
+    ecd_bus, dsp_bus = virtual_pair
+    env = twin.make_env("long_rod", seed=0, time_limit_s=float("inf"))
+    dsp = DSP(dsp_bus, env, DDPGConfig())
+    ids = {protocol.DATABASE.get_message_by_name(name).frame_id for name in protocol.STEP_FRAMES}
+    digest, sent = hashlib.sha256(), []
+    for k in range(100):
+        for name, signals in (
+            ("EcdHeartbeat", {"Updates": 0}),
+            ("EcdMode", {"Mode": Mode.EXCITE}),
+            ("EcdCommand", {"VStar": 0.3 * math.sin(k / 7)}),
+        ):
+            ecd_bus.send(protocol.encode(name, {"Counter": k % 16} | signals))
+        dsp.tick(0.02 * k)
+        for frame in iter(lambda: ecd_bus.recv(0.0), None):
+            if frame.arbitration_id in ids:
+                sent.append(frame.arbitration_id)
+                digest.update(frame.arbitration_id.to_bytes(2, "little") + bytes(frame.data))
+    assert sent == ([0x100, 0x101, 0x102] * 2 + [0x103, 0x104] * 2) * 100
+    assert digest.hexdigest() == (
+        "6796f5b3454bcab1febe4161998631a99dd13c75caf2552bfe11934d249c5584"
+    )
 
 
 def test_the_learner_makes_the_agents_updates_per_step_for_each_transition(harness):

@@ -1,11 +1,13 @@
 """The CAN database and its codec: classic frames, round trips, E2E checks, documentation."""
 
 import re
+import struct
 from pathlib import Path
 
 import can
 import cantools
 import pytest
+from cantools.autosar.end_to_end import check_profile2_crc
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -16,7 +18,7 @@ README = Path(protocol.__file__).with_name("README.md")
 
 
 def test_every_frame_is_classic_with_an_11_bit_id_and_at_most_8_bytes():
-    assert len(DATABASE.messages) == 14
+    assert len(DATABASE.messages) == 15
     for message in DATABASE.messages:
         assert not message.is_extended_frame and message.frame_id < 0x800, message.name
         assert 0 < message.length <= 8, message.name
@@ -98,6 +100,38 @@ def test_the_e2e_crc_catches_every_single_bit_flip(name):
         bad = can.Message(arbitration_id=frame.arbitration_id, data=corrupted, is_extended_id=False)
         with pytest.raises(FrameError, match="E2E CRC"):
             protocol.decode(bad)
+
+
+def test_dsp_integral_carries_i_as_a_float32_after_the_step_header():
+    """0x105 after DspReward; Crc, Step, Boot as every step frame; I a little-endian IEEE
+    float32 in bytes 4-7, as DspAction.A; its CRC over bytes 1-7 and data id 0x05."""
+    message = DATABASE.get_message_by_name("DspIntegral")
+    assert message.frame_id == 0x105 and message.cycle_time == 20 and message.length == 8
+    layout = {s.name: (s.start, s.length, s.is_float) for s in message.signals}
+    assert layout == {
+        "Crc": (0, 8, False),
+        "Step": (8, 16, False),
+        "Boot": (24, 4, False),
+        "I": (32, 32, True),
+    }
+    assert message.get_signal_by_name("I").unit == "m.s"
+    frame = protocol.encode("DspIntegral", {"Step": 0x1234, "Boot": 3, "I": -0.0123})
+    data = bytes(frame.data)
+    assert data[1:4] == bytes([0x34, 0x12, 0x03]) and data[4:] == struct.pack("<f", -0.0123)
+    assert check_profile2_crc(data, 0x05) and not check_profile2_crc(data, 0x04)
+    name, signals = protocol.decode(frame)
+    assert name == "DspIntegral" and (signals["Step"], signals["Boot"]) == (0x1234, 3)
+    assert signals["I"] == struct.unpack("<f", struct.pack("<f", -0.0123))[0]
+
+
+def test_the_step_frames_of_an_observation_are_the_reports_and_for_integral_dsp_integral():
+    report = ("DspMeasured", "DspEstimated", "DspSetpoints", "DspAction", "DspReward")
+    assert protocol.step_frames("report") == report
+    assert protocol.state_frames("integral") == (*report[:3], "DspIntegral")
+    assert protocol.step_frames("integral") == (*report[:3], "DspIntegral", *report[3:])
+    assert set(protocol.STEP_FRAMES) == set(protocol.step_frames("integral"))
+    with pytest.raises(ValueError, match="report and integral observations, not 'rod'"):
+        protocol.state_frames("rod")
 
 
 def test_a_frame_under_another_protected_id_fails_its_crc():

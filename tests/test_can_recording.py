@@ -1,6 +1,7 @@
 """A `--link can` run: its outputs, the /can series in train.rrd, bus.json, and its bus.blf
 read back and decoded with the DBC."""
 
+import collections
 import json
 import subprocess
 import sys
@@ -20,6 +21,7 @@ SHORT += ["--eval-seconds", "1", "--no-progress", "--link", "can"]
 SHORT += ["--agent", "actor_hidden=[16,16]", "--agent", "critic_hidden=[32,32]"]
 SHORT += ["--ecd", "weight_period_s=2", "--ecd", "training_format=float16"]
 SHORT += ["--dsp", "on_heartbeat_loss=stop"]
+SHORT += ["--control", "observation=integral"]  # the tracking recipes': DspIntegral on the bus
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +37,11 @@ def test_a_can_run_writes_the_trainer_outputs_and_the_bus(run_dir):
     for name in (*names, "bus.blf", "bus.json"):
         assert (run_dir / name).is_file(), name
     expected = (*names, "bus.blf", "bus.json", "checkpoints")
+    saved = json.loads((run_dir / "config.json").read_text())
+    if saved["train"]["keep_actor"] == "validated":  # the default recipe's: the last one beside
+        expected += ("actor-last.safetensors",)
     assert sorted(p.name for p in run_dir.iterdir()) == sorted(expected)
-    link = json.loads((run_dir / "config.json").read_text())["link"]
+    link = saved["link"]
     assert link["ecd"]["training_format"] == "float16" and link["ecd"]["weight_period_s"] == 2.0
     assert link["dsp"]["on_heartbeat_loss"] == "stop" and link["dsp"]["noise_seed"] == 2
     (line,) = [json.loads(t) for t in (run_dir / "metrics.jsonl").read_text().splitlines()]
@@ -44,6 +49,14 @@ def test_a_can_run_writes_the_trainer_outputs_and_the_bus(run_dir):
     assert line["steps"] == 150 and 0.03 < bus["load"] < 1 and bus["actor_version"] >= 1
     assert 0 < bus["dsp_compute_mean_us"] <= bus["dsp_compute_max_us"]  # wall time: load-bound
     assert bus["dropped_frames"] == 0 and bus["lost_transitions"] == 0
+
+
+def test_an_integral_run_sends_its_i_with_every_state_and_its_log_reads_it(run_dir):
+    assert json.loads((run_dir / "config.json").read_text())["control"]["observation"] == "integral"
+    sent = collections.Counter(frame.arbitration_id for frame in can.LogReader(run_dir / "bus.blf"))
+    assert sent[0x105] == sent[0x100] > 2 * 150  # DspIntegral beside each DspMeasured
+    recording = read_recording(run_dir / "bus.blf")
+    assert np.isfinite(recording.x_error_integral_m_s).all()
 
 
 def test_the_run_recording_holds_the_bus_series_beside_the_training_steps(run_dir):

@@ -2,20 +2,26 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from twin.can import protocol
-from twin.can.protocol import STATE_FRAMES, STEP_FRAMES, Mode
+from twin.can.protocol import Mode
 from twin.can.transitions import TransitionAssembler
 from twin.config import ControlConfig
 
+STATE_FRAMES, STEP_FRAMES = protocol.state_frames("report"), protocol.step_frames("report")
+INTEGRAL = ControlConfig(observation="integral")
+
 
 def frames(k, boot=0, kinds=STEP_FRAMES, x_m=None):
-    """Decoded frames of step k, with values that encode k (x = k·1e-4 m, a = k / 1000)."""
+    """Decoded frames of step k, with values that encode k (x = k·1e-4 m, a = k / 1000,
+    I = k·1e-4 m·s)."""
     values = {
         "DspMeasured": {"X": x_m if x_m is not None else (k % 1000) * 1e-4, "Theta": 0.5},
         "DspEstimated": {"VHat": 0.1, "OmegaHat": -2.0},
         "DspSetpoints": {"VApplied": 0.25, "XRef": 0.0},
+        "DspIntegral": {"I": (k % 1000) * 1e-4},
         "DspAction": {"A": k / 1000, "Mode": Mode.TRAIN, "Safeguard": 0},
         "DspReward": {"R": -k / 1000, "Region": 2},
     }
@@ -57,6 +63,42 @@ def test_a_missing_frame_costs_only_its_transitions(missing):
     built = [t.step for t in feed(assembler, decoded)]
     lost = {1, 2} if missing in STATE_FRAMES else {2}
     assert built == [k for k in range(4) if k not in lost]
+
+
+def test_with_the_integral_observation_the_ninth_feature_is_dsp_integrals_i():
+    assembler = TransitionAssembler(INTEGRAL)
+    decoded = [f for k in range(10, 13) for f in frames(k, kinds=protocol.step_frames("integral"))]
+    transitions = feed(assembler, decoded)
+    assert [t.step for t in transitions] == [10, 11]
+    limit_m_s = INTEGRAL.integral_limit_m_s
+    sent = [float(np.float32(k * 1e-4)) for k in (10, 11)]  # I travels as a float32
+    assert transitions[0].observation[8] == sent[0] / limit_m_s
+    assert transitions[0].next_observation[8] == sent[1] / limit_m_s
+    report = TransitionAssembler()  # the same frames, the report's 8-vector
+    assert feed(report, decoded)[0].observation == pytest.approx(transitions[0].observation[:8])
+
+
+@pytest.mark.parametrize("missing", protocol.step_frames("integral"))
+def test_with_the_integral_observation_a_missing_dsp_integral_costs_its_transitions(missing):
+    assembler = TransitionAssembler(INTEGRAL)
+    kinds = protocol.step_frames("integral")
+    decoded = [f for k in range(5) for f in frames(k, kinds=kinds)]
+    decoded.remove(frames(2, kinds=(missing,))[0])
+    lost = {1, 2} if missing in protocol.state_frames("integral") else {2}
+    assert [t.step for t in feed(assembler, decoded)] == [k for k in range(4) if k not in lost]
+
+
+def test_the_report_observation_needs_no_dsp_integral_and_ignores_one():
+    decoded = [f for k in range(4) for f in frames(k)]
+    assert [t.step for t in feed(TransitionAssembler(), decoded)] == [0, 1, 2]
+    with_integral = frames(0, kinds=protocol.step_frames("integral")) + decoded[5:]
+    assert [t.step for t in feed(TransitionAssembler(), with_integral)] == [0, 1, 2]
+    assert feed(TransitionAssembler(INTEGRAL), decoded) == []  # there it is needed
+
+
+def test_an_observation_the_frames_do_not_carry_is_refused():
+    with pytest.raises(ValueError, match="not 'rod'"):
+        TransitionAssembler(ControlConfig(observation="rod"))
 
 
 def test_frames_out_of_order_still_pair_and_duplicates_are_ignored():

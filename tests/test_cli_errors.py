@@ -119,7 +119,7 @@ TRAINING_CASES = [
     (
         "twin.train",
         ["--control", "observation=rod", "--link", "can", "--out", "{tmp}/run"],
-        "--link can carries the report's observation only, not 'rod'",
+        "--link can: the step frames carry the report and integral observations, not 'rod'",
     ),
     ("twin.train", ["--randomize", "narrow", "--out", "{tmp}/run"], "unknown box 'narrow'"),
     ("twin.train", ["--config", "{tmp}/gone.json", "--out", "{tmp}/run"], "gone.json"),

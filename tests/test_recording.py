@@ -1,6 +1,7 @@
 """Reading CAN logs into recordings: every format, the decoding, and what a broken log gets."""
 
 import copy
+import dataclasses
 
 import can
 import numpy as np
@@ -181,6 +182,31 @@ def test_unknown_ids_are_skipped_and_counted(logs, frames, tmp_path):
     recording = read_recording(write(extra + frames[400:], tmp_path / "mixed.blf"))
     same(recording, read_recording(logs[0]["blf"]))
     assert recording.info.unknown_ids == {"0x00000100 (29-bit)": 400, "0x7AB": 400}
+
+
+def test_the_integral_is_read_from_dsp_integral_where_it_is_and_nan_elsewhere(
+    logs, frames, tmp_path
+):
+    """The synthetic run's log has no DspIntegral (a report-observation run, as every log made
+    before the frame existed): I is NaN. The same log with a DspIntegral beside each
+    DspMeasured but step 50's: the other series as before, I as sent, NaN at step 50."""
+    plain = read_recording(logs[0]["blf"])
+    assert np.isnan(plain.x_error_integral_m_s).all()
+    with_integral = []
+    for frame in frames:
+        with_integral.append(frame)
+        if frame.arbitration_id == 0x100 and step_of(frame) not in (None, 50):
+            signals = protocol.decode(frame)[1]
+            header = {"Step": signals["Step"], "Boot": signals["Boot"]}
+            integral = protocol.encode("DspIntegral", header | {"I": signals["Step"] * 1e-4})
+            integral.timestamp = frame.timestamp
+            with_integral.append(integral)
+    recording = read_recording(write(with_integral, tmp_path / "integral.blf"))
+    same(dataclasses.replace(recording, x_error_integral_m_s=plain.x_error_integral_m_s), plain)
+    expected = (recording.step * 1e-4).astype(np.float32).astype(np.float64)
+    expected[recording.step == 50] = np.nan
+    np.testing.assert_array_equal(recording.x_error_integral_m_s, expected)
+    assert not recording.missing.any() and not recording.info.rejected_frames
 
 
 def test_gaps_counter_jumps_and_time_gaps_are_marked(frames, tmp_path):

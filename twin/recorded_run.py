@@ -79,6 +79,7 @@ class Recording:
     v_star_agent_m_s: np.ndarray  # a_k·v_max
     v_star_applied_m_s: np.ndarray  # applied for step k: after safeguards, clipped to ±v_max
     x_ref_m: np.ndarray
+    x_error_integral_m_s: np.ndarray  # I_k of the integral observation; NaN in other runs' logs
     safeguard: np.ndarray  # twin.safeguard.Safeguard that set the applied command of step k
     mode: np.ndarray  # twin.can.protocol.Mode the action was computed in
     reward: np.ndarray  # r_{k+1}
@@ -91,6 +92,7 @@ class Recording:
 
     FLOAT_SERIES = ("t_s", "x_m", "theta_rad", "v_hat_m_s", "omega_hat_rad_s", "a")
     FLOAT_SERIES += ("v_star_agent_m_s", "v_star_applied_m_s", "x_ref_m", "reward")
+    FLOAT_SERIES += ("x_error_integral_m_s",)
     INT_SERIES = ("step", "boot", "safeguard", "mode", "region", "actor_version")
     BOOL_SERIES = ("missing", "gap", "start")
 

@@ -41,6 +41,7 @@ from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin import boxes, demonstration, overrides, recipes, validation
 from twin.actors import actor_or_run_file, check_fits_the_twin
+from twin.can import protocol
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
 from twin.can.faults import Faults
@@ -419,11 +420,10 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
             "--demonstrations is the twin's alone: over --link can the DSP acts on the "
             "learner's actors, not on a list of commands"
         )
-    if control.observation != "report":
-        raise InputError(
-            f"--link can carries the report's observation only, not {control.observation!r}: "
-            "the DSP's step frames carry its eight features, no ninth (twin/can/README.md)"
-        )
+    try:
+        protocol.state_frames(control.observation)
+    except ValueError as error:
+        raise InputError(f"--link can: {error}") from None
     link = LinkConfig(
         dsp=DSPConfig(**dict(args.dsp)),
         ecd=ECDConfig(**dict(args.ecd)),

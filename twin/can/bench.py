@@ -33,6 +33,7 @@ from twin import overrides, recipes
 from twin.can.ecd import ECDConfig
 from twin.can.faults import Faults
 from twin.can.link import Link, LinkConfig
+from twin.can.protocol import DATABASE, STEP_FRAMES
 from twin.cli import InputError, positive, user_errors_reported
 from twin.config import ControlConfig
 from twin.recipes import AGENT_SET_BY
@@ -53,6 +54,8 @@ SETTINGS = {
 }
 
 
+#: The step frames' identifiers (of any observation), whose queueing the bench reports.
+_STEP_FRAME_IDS = tuple(DATABASE.get_message_by_name(name).frame_id for name in STEP_FRAMES)
 #: Updates per timing of the headroom, and timings (the best counts).
 HEADROOM_UPDATES, HEADROOM_REPEATS = 500, 3
 
@@ -119,8 +122,7 @@ def measure(model: str, seconds: float, config: LinkConfig, agent_config: DDPGCo
         },
         "overruns": link.dsp.counters["overruns"],
         "max_queued_frames": stats.max_queued,
-        "step_frames_max_wait_us": 1e6
-        * max(stats.max_wait_s.get(frame_id, 0.0) for frame_id in range(0x100, 0x105)),
+        "step_frames_max_wait_us": 1e6 * max(stats.max_wait_s.get(i, 0.0) for i in _STEP_FRAME_IDS),
     }
 
 

@@ -4,10 +4,12 @@ A log is any file python-can's ``LogReader`` reads (BLF, ASC, candump ``.log``, 
 opened by ``twin.can.log_files``, which also tells a log cut short from a corrupt one). Its
 frames are decoded with the project's DBC (``twin/can/co3620.dbc``): per control step k the
 DSP sends DspMeasured (x_k, θ_k), DspEstimated (v̂_k, ω̂_k), DspSetpoints (the command applied
-in step k−1, x_ref), DspAction (a_k, mode, safeguard) and DspReward, all under the step
-counter k; every 100 ms a DspHeartbeat names the actor version in use, and the weight
-transfers (WeightsBegin/Chunk/Commit) say when it switched. Row k of a ``Recording`` is step
-k: the state the DSP measured and the command it then applied for T_s.
+in step k−1, x_ref), in a run with the ``integral`` observation DspIntegral (I_k), DspAction
+(a_k, mode, safeguard) and DspReward, all under the step counter k; every 100 ms a
+DspHeartbeat names the actor version in use, and the weight transfers
+(WeightsBegin/Chunk/Commit) say when it switched. Row k of a ``Recording`` is step k: the
+state the DSP measured and the command it then applied for T_s, and I_k where the log has
+it (NaN in a log without DspIntegral frames, as any value whose frame is missing).
 
 Reading streams the file and keeps only the payload bytes of the frames it needs, 16 bytes a
 frame; the signals, the E2E CRCs and the step counters are then decoded for all frames at
@@ -368,10 +370,10 @@ def _assemble(
     known = np.flatnonzero(~np.isnan(row_time))
     row_time = np.interp(np.arange(n), known, row_time[known])
 
-    measured, estimated, setpoints, action, reward = range(len(STEP_FRAMES))
+    measured, estimated, setpoints, integral, action, reward = range(len(STEP_FRAMES))
     session_start = np.zeros(n, dtype=bool)
     session_start[offsets[:-1]] = True
-    has_state = have[measured] | have[estimated] | have[setpoints]
+    has_state = have[measured] | have[estimated] | have[setpoints] | have[integral]
     terminal = has_state & ~have[action] & ~have[reward]
     start = session_start | np.r_[False, terminal[:-1]]
     applied_after = np.r_[values[(setpoints, "VApplied")][1:], np.nan]
@@ -405,6 +407,7 @@ def _assemble(
         v_star_agent_m_s=a * control.v_max_m_s,
         v_star_applied_m_s=applied_after,
         x_ref_m=values[(setpoints, "XRef")],
+        x_error_integral_m_s=values[(integral, "I")],
         safeguard=integer(values[(action, "Safeguard")]),
         mode=integer(values[(action, "Mode")]),
         reward=values[(reward, "R")],

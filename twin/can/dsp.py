@@ -3,8 +3,9 @@
 Each control step k (``tick``): handle what arrived (EcdMode, ECD heartbeats, weight frames);
 choose a_k with the actor in use, numpy only (agents.NumpyActor in float32, what a DSP
 computes); step the twin, whose task does the encoders, PLLs, safeguards, clipping and the
-reward; send the five step frames of k (each twice by default, ``step_frame_copies``);
-every 100 ms a DspHeartbeat.
+reward; send the step frames of k (each twice by default, ``step_frame_copies``): the state's
+(DspMeasured, DspEstimated, DspSetpoints, and with the ``integral`` observation DspIntegral,
+which carries I_k: protocol.state_frames), then the command's; every 100 ms a DspHeartbeat.
 
 Exploration noise is added here, in train mode: the action has to be ready within the step,
 and asking the ECD for it would put the bus inside the control loop. The OU process (μ, T_s)
@@ -115,6 +116,7 @@ class DSP:
         config: DSPConfig = DSPConfig(),
     ):
         self.bus, self.env, self.config, self.actor_config = bus, env, config, actor
+        self.state_frames = protocol.state_frames(control.observation)  # ValueError: not carried
         self.dt_s = control.dt_s  # also the compute budget of a step
         self.v_max_m_s = control.v_max_m_s
         self.receiver = WeightReceiver(
@@ -326,15 +328,19 @@ class DSP:
             self.bus.send(copy.copy(frame))
 
     def _send_state(self, observation) -> None:
+        """The state frames of ``observation``'s step (``state_frames``); x_ref and I_k are
+        the task's, which is in that step still (a terminal state is sent before the reset)."""
         x_m, theta_rad = observation["measured"]
         v_hat_m_s, omega_hat_rad_s = observation["estimates"]
         v_applied_m_s = observation["command"][1]
-        frames = (
-            ("DspMeasured", {"X": x_m, "Theta": theta_rad}),
-            ("DspEstimated", {"VHat": v_hat_m_s, "OmegaHat": omega_hat_rad_s}),
-            ("DspSetpoints", {"VApplied": v_applied_m_s, "XRef": self.env.task.x_ref_m}),
-        )
-        self._send_step_frames(frames)
+        task = self.env.task
+        signals = {
+            "DspMeasured": {"X": x_m, "Theta": theta_rad},
+            "DspEstimated": {"VHat": v_hat_m_s, "OmegaHat": omega_hat_rad_s},
+            "DspSetpoints": {"VApplied": v_applied_m_s, "XRef": task.x_ref_m},
+            "DspIntegral": {"I": task.x_error_integral_m_s},
+        }
+        self._send_step_frames(tuple((name, signals[name]) for name in self.state_frames))
 
     def _send_command(self, a: float, time_step) -> None:
         observation = time_step.observation

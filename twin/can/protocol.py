@@ -27,10 +27,39 @@ CHUNK_BYTES = 6  # image bytes per WeightsChunk
 MAX_CHUNKS = 1 << 16  # WeightsChunk.Index is 16 bits
 BLOCK_CHUNKS = 16  # chunks per WeightsBlock check; WeightsNack.Chunks has a bit for each
 
-#: The five frames a DSP sends each control step: the state (o_k) first, then the command.
-STATE_FRAMES = ("DspMeasured", "DspEstimated", "DspSetpoints")
+_REPORT_STATE_FRAMES = ("DspMeasured", "DspEstimated", "DspSetpoints")
+#: The observations (ControlConfig.observation) the step frames carry, each with the frames
+#: of the state o_k the DSP sends for it every control step: the report's three, and for
+#: ``integral`` DspIntegral, its I_k (which the ECD cannot integrate itself: it would lose
+#: it at every lost frame). No frame holds the ``rod`` observation's stated rod length.
+_STATE_FRAMES = {
+    "report": _REPORT_STATE_FRAMES,
+    "integral": (*_REPORT_STATE_FRAMES, "DspIntegral"),
+}
+#: The frames of the command a_k and its reward, sent after the state's (none after a
+#: terminal state).
 COMMAND_FRAMES = ("DspAction", "DspReward")
-STEP_FRAMES = STATE_FRAMES + COMMAND_FRAMES
+#: Every frame a DSP sends in a control step under any of those observations: what the
+#: ECD and a reader of a bus log take for a step frame.
+STEP_FRAMES = (*_STATE_FRAMES["integral"], *COMMAND_FRAMES)
+
+
+def state_frames(observation: str) -> tuple[str, ...]:
+    """The frames of the state o_k a DSP sends each step of a run with ``observation``, in
+    the order sent; ValueError for an observation the frames do not carry."""
+    try:
+        return _STATE_FRAMES[observation]
+    except KeyError:
+        raise ValueError(
+            f"the step frames carry the {' and '.join(_STATE_FRAMES)} observations, not "
+            f"{observation!r}: they hold the report's eight features and I_k, nothing else "
+            "(twin/can/README.md)"
+        ) from None
+
+
+def step_frames(observation: str) -> tuple[str, ...]:
+    """The frames a DSP sends each step of a run with ``observation``: state, then command."""
+    return state_frames(observation) + COMMAND_FRAMES
 
 
 class Mode(enum.IntEnum):

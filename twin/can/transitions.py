@@ -1,16 +1,20 @@
 """Transitions {o_k, a_k, r_{k+1}, o_{k+1}} from the DSP's step frames, never across a gap.
 
-Each control step k the DSP sends five frames tagged (Boot, Step = k mod 2^16): three for the
-state o_k, two for the action a_k and reward r_{k+1}. Transition k is emitted once the state
-and command of k and the state of k+1 are in, from the same boot. Whatever is missing — a
-lost or corrupted frame, or the command a terminal state never has — leaves its transitions
-out. A repeated frame is ignored (the DSP sends each twice, DSPConfig.step_frame_copies); a
-different frame for the same step and kind spoils that step. Frames more than
-``window_steps`` behind the newest are late and ignored; a new boot number drops everything
-of the old one.
+Each control step k the DSP sends its step frames tagged (Boot, Step = k mod 2^16): those of
+the state o_k (three; four with the ``integral`` observation, whose DspIntegral carries I_k:
+protocol.state_frames), then two for the action a_k and reward r_{k+1}. Transition k is
+emitted once the state and command of k and the state of k+1 are in, from the same boot (a
+frame the observation does not need, DspIntegral of another, is kept but never waited for).
+Whatever is missing — a lost or corrupted frame, or the command a terminal state never has —
+leaves its transitions out. A repeated frame is ignored (the DSP sends each twice,
+DSPConfig.step_frame_copies); a different frame for the same step and kind spoils that step.
+Frames more than ``window_steps`` behind the newest are late and ignored; a new boot number
+drops everything of the old one.
 
 o_k is the task's own observation formula (twin.task.SwingUp.features) applied to the
-decoded state: what the DSP's actor saw, up to the frames' resolution.
+decoded state, I_k included: what the DSP's actor saw, up to the frames' resolution (I_k up
+to float32). The ECD does not integrate I_k itself: its sum would go wrong at every step whose
+frames were lost.
 """
 
 from __future__ import annotations
@@ -21,11 +25,10 @@ import numpy as np
 
 from twin.can.protocol import (
     COMMAND_FRAMES,
-    STATE_FRAMES,
-    STEP_FRAMES,
     STEP_MODULO,
     FrameError,
     Mode,
+    state_frames,
     unwrap,
 )
 from twin.config import ControlConfig
@@ -53,12 +56,16 @@ class _Step:
 
 
 class TransitionAssembler:
-    """Collects step frames (``add``) and returns the transitions each one completes."""
+    """Collects step frames (``add``) and returns the transitions each one completes; a
+    transition needs the state frames of ``control.observation`` (ValueError if the frames do
+    not carry it)."""
 
     def __init__(self, control: ControlConfig = ControlConfig(), window_steps: int = 16):
         if window_steps < 2:
             raise ValueError("window_steps must be >= 2 (a transition spans two steps)")
         self.window_steps = window_steps
+        self._state_frames = state_frames(control.observation)
+        self._integral = "DspIntegral" in self._state_frames
         self.counts = dict.fromkeys(
             ("transitions", "duplicates", "conflicts", "late", "incomplete", "boots"), 0
         )
@@ -116,9 +123,9 @@ class TransitionAssembler:
         if step is None or following is None or step.built or step.spoiled or following.spoiled:
             return None
         frames = step.frames
-        if any(n not in frames for n in STEP_FRAMES):
+        if any(n not in frames for n in (*self._state_frames, *COMMAND_FRAMES)):
             return None
-        if any(n not in following.frames for n in STATE_FRAMES):
+        if any(n not in following.frames for n in self._state_frames):
             return None
         step.built = True
         self.counts["transitions"] += 1
@@ -133,6 +140,7 @@ class TransitionAssembler:
         )
 
     def _observation(self, frames: dict[str, dict[str, float]]) -> np.ndarray:
+        """o_k of a step's state frames, by the task's formula on the decoded values."""
         task = self._task
         task.x_measured_m = frames["DspMeasured"]["X"]
         task.theta_measured_rad = frames["DspMeasured"]["Theta"]
@@ -140,6 +148,8 @@ class TransitionAssembler:
         task.omega_pll.speed = frames["DspEstimated"]["OmegaHat"]
         task.v_star_applied_m_s = frames["DspSetpoints"]["VApplied"]
         task.x_ref_m = frames["DspSetpoints"]["XRef"]
+        if self._integral:
+            task.x_error_integral_m_s = frames["DspIntegral"]["I"]
         return task.features()
 
     def _trim(self, oldest: int | None) -> None:
