@@ -8,7 +8,8 @@ TrainConfig fields, each trial on Ray.
 A trial trains K seeds (``--first-seed`` S, S+1, …, S+K-1; 100 by default, so that the seeds a
 recipe is tuned on are not those of eval.study, 0..N-1) of every model with the recipe it draws
 (``SPACE``, ``suggest``) on top of the base recipe (``--config``: a named recipe or a recipe
-file, the default recipe (twin.recipes.DEFAULT) by default; a drawn field replaces the base's;
+file; ``fast`` by default, the recipe of learning in a few minutes (issue 11), not the default
+recipe's 20 minutes with validation trials; a drawn field replaces the base's;
 ``--draw`` names the fields drawn, all of ``SPACE`` by default), side by side in one Ray actor
 of one core, for M simulated minutes, with a noise-free trial from hanging rest every
 ``--eval-every`` simulated minutes; after each, the trial's score so far goes to Optuna, whose
@@ -395,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--models", nargs="+", default=["long_rod", "short_rod"])
     parser.add_argument(
         "--config",
-        default=recipes.DEFAULT,
+        default="fast",
         metavar="NAME_OR_FILE",
         help="the base recipe, whose fields the drawn ones replace: one of "
         f"{', '.join(recipes.NAMED)} or a recipe file (twin.train --config)",

@@ -92,8 +92,14 @@ TRAINING_CASES = [
     ),
     (
         "twin.train",
-        ["--init-from", "long_rod", "--agent", "actor_hidden=[16,16]", "--out", "{tmp}/run"],
+        ["--init-from", "long_rod", "--control", "observation=report"]
+        + ["--agent", "actor_hidden=[16,16]", "--out", "{tmp}/run"],
         "long_rod.safetensors: its actor_sizes is (8, 128, 128, 1), this agent's (8, 16, 16, 1)",
+    ),
+    (
+        "twin.train",  # the default recipe's integral observation, the prior's report 8-vector
+        ["--init-from", "long_rod", "--out", "{tmp}/run"],
+        "has 9 features; the actor's is 'report': fine-tune it with --control observation=report",
     ),
     (
         "twin.train",

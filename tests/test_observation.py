@@ -67,8 +67,9 @@ def test_the_agent_takes_the_observations_width():
     args = train.parse_args(parser, ["--control", "observation=rod", "--minutes", "0.01"])
     control, _, agent, _ = train.new_run(parser, args)
     assert control.obs_dim == agent.obs_dim == 9
-    args = train.parse_args(parser, ["--minutes", "0.01"])
-    assert train.new_run(parser, args)[2].obs_dim == 8
+    for observation, width in (("report", 8), ("integral", 9)):
+        args = train.parse_args(parser, ["--control", f"observation={observation}"])
+        assert train.new_run(parser, args)[2].obs_dim == width
 
 
 @pytest.fixture(scope="module")

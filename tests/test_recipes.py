@@ -53,11 +53,11 @@ def test_the_report_recipe_is_the_reports_table_and_30_minutes():
     assert (agent.critic_lr_init, agent.actor_lr_init, agent.batch_size) == (1e-3, 2.5e-3, 64)
 
 
-def test_a_run_that_names_no_recipe_takes_the_fast_one():
+def test_a_run_that_names_no_recipe_takes_the_validated_tracking_one():
     parser = train.build_parser()
     assert (
         train.new_run(parser, train.parse_args(parser, []))[:3]
-        == (train.new_run(parser, train.parse_args(parser, ["--config", "fast"]))[:3])
+        == (train.new_run(parser, train.parse_args(parser, ["--config", "validated_tracking"]))[:3])
     )
 
 

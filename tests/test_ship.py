@@ -119,8 +119,9 @@ def policies(tmp_path, monkeypatch):
 
 
 def tiny_run(run, *options):
-    """A finished three-second short-rod run in ``run`` with twin.train's ``options``."""
-    short = ["--minutes", "0.05", "--eval-seconds", "1", "--no-progress"]
+    """A finished three-second short-rod run of the ``fast`` recipe (its last actor kept) in
+    ``run``, with twin.train's ``options``."""
+    short = ["--config", "fast", "--minutes", "0.05", "--eval-seconds", "1", "--no-progress"]
     train.main(["--model", "short_rod", "--seed", "1", "--out", str(run), *short, *options])
     return run
 
@@ -137,7 +138,8 @@ def test_a_shipped_policy_brings_its_critic_to_fine_tuning_and_its_card_other_ro
         assert (policies / shipped).read_bytes() == (run / f"{made}.safetensors").read_bytes()
     assert actors.actor_or_run_file("tiny") == policies / "agents" / "tiny.safetensors"
     assert actors.actor_file("tiny") == policies / "tiny.safetensors"  # the controller's
-    args = train.parse_args(train.build_parser(), ["--model", "short_rod", "--init-from", "tiny"])
+    fine_tuning = ["--config", "fast", "--model", "short_rod", "--init-from", "tiny"]
+    args = train.parse_args(train.build_parser(), fine_tuning)
     _, _, agent_config, _ = train.new_run(train.build_parser(), args)
     assert agent_config.critic_warmup_steps == 0  # the critic came with it
     assert agent_config.critic_lr_init == pytest.approx(DDPGConfig().critic_lr_init * 0.1)

@@ -224,7 +224,7 @@ def test_a_run_with_demonstrations_plays_them_after_restarts_and_resumes_bit_ide
     assert saved["demonstrations"] == str(shown.resolve()) and saved["demonstration_share"] == 1
     last = run_dir / "checkpoints" / "step-0000300" / "agent.safetensors"
     memory = DDPG.load_training_state(last).memory
-    actions = memory.data[: memory.size, 8]
+    actions = memory.data[: memory.size, memory.action][:, 0]
     for start in (0, 100, 200):
         np.testing.assert_allclose(actions[start : start + 70], np.array(commands_m_s) / V_MAX_M_S)
     assert_resumes_bit_identically(run_dir, tmp_path, "step-0000300")
@@ -245,7 +245,7 @@ def test_a_run_of_the_fast_tracking_recipe_with_kappas_ramp_resumes_bit_identica
 def new_agent(argv):
     """The agent a new run with the options ``argv`` starts with."""
     parser = train.build_parser()
-    config, agent_config, _ = train.configs(parser, train.parse_args(parser, argv), ControlConfig())
+    _, config, agent_config, _ = train.new_run(parser, train.parse_args(parser, argv))
     return train.initial_agent(config, agent_config)
 
 
@@ -256,7 +256,8 @@ def params(net) -> np.ndarray:
 def test_a_run_from_an_actor_alone_starts_from_it_with_short_run_defaults(tmp_path):
     actor = MODELS_DIR / "policies" / "long_rod.safetensors"  # the file, not its shipped agent
     prior = load_file(actor)
-    agent = new_agent(["--init-from", str(actor)])
+    start = ["--init-from", str(actor), "--control", "observation=report"]  # the actor's 8-vector
+    agent = new_agent(start)
     for i in range(len(agent.config.actor_sizes) - 1):
         np.testing.assert_array_equal(agent.policy.weights[i], prior[f"actor.{i}.weight"])
     np.testing.assert_array_equal(params(agent.target_actor), params(agent.actor))
@@ -266,14 +267,11 @@ def test_a_run_from_an_actor_alone_starts_from_it_with_short_run_defaults(tmp_pa
     assert c.critic_lr_init == DDPGConfig().critic_lr_init  # a fresh critic: the report's
     # ... which learns alone first, while the prior acts
     assert c.critic_warmup_steps == round(train.FINE_TUNING_CRITIC_WARMUP_S / 0.02) > 0
-    assert (
-        new_agent(["--init-from", str(actor), "--agent", "ou_sigma_init=0.1"]).config.ou_sigma_init
-        == 0.1
-    )
+    assert new_agent([*start, "--agent", "ou_sigma_init=0.1"]).config.ou_sigma_init == 0.1
     out = tmp_path / "tuned"
     short = ["--minutes", "0.05", "--eval-seconds", "1", "--no-progress"]
     warm_up = ["--agent", "critic_warmup_steps=100"]  # of the run's 150 steps
-    train.main(["--init-from", str(actor), "--out", str(out), *warm_up, *short])
+    train.main([*start, "--out", str(out), *warm_up, *short])
     tuned = load_file(out / "actor.safetensors")
     assert not np.array_equal(tuned["actor.0.weight"], prior["actor.0.weight"])
     assert json.loads((out / "config.json").read_text())["train"]["init_from"] == str(actor)
@@ -343,7 +341,8 @@ def bus_frames(path):
 
 def test_resume_of_a_can_run_continues_bit_identically(tmp_path):
     run_dir = tmp_path / "run"
-    train.main([*CAN, "--out", str(run_dir)])
+    in_flight = ["--faults=seed=3"]  # faults that leave frames in flight at step 60
+    train.main([*CAN, *in_flight, "--out", str(run_dir)])
     assert sorted(p.name for p in run_dir.glob("bus*")) == [
         "bus-2.blf",
         "bus-2.json",

@@ -194,3 +194,7 @@ def test_a_trial_whose_runs_fail_is_told_failed_and_the_error_raised(local_ray, 
     with pytest.raises(local_ray.exceptions.RayError):
         tune.search(study, broken, 1, tmp_path, local_ray)
     assert [t.state for t in study.trials] == [optuna.trial.TrialState.FAIL]
+
+
+def test_a_search_that_names_no_base_searches_around_the_fast_recipe_not_the_default():
+    assert tune.build_parser().parse_args([]).config == "fast" != recipes.DEFAULT

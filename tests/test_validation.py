@@ -228,7 +228,7 @@ def test_a_validated_run_resumes_bit_identically_and_keeps_the_same_actor(tmp_pa
 
 
 def test_a_run_that_keeps_its_last_actor_writes_no_actor_last(tmp_path):
-    train.main(["--out", str(tmp_path), "--model", "short_rod", *SHORT])
+    train.main(["--out", str(tmp_path), "--model", "short_rod", "--keep-actor", "last", *SHORT])
     assert not (tmp_path / "actor-last.safetensors").exists()
 
 

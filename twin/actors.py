@@ -96,8 +96,9 @@ def _run_observation(path: Path) -> str | None:
 
 def check_fits_the_twin(path: Path, obs_dim: int, observation: str = "report") -> None:
     """An actor with ``obs_dim`` inputs takes the twin's ``observation``, or the user erred."""
-    if observation_taken_by(path, obs_dim, observation) != observation:
+    own = observation_taken_by(path, obs_dim, observation)
+    if own != observation:
         raise InputError(
             f"{path}: the actor takes {obs_dim} inputs, the {observation!r} observation has "
-            f"{OBSERVATIONS[observation]} features"
+            f"{OBSERVATIONS[observation]} features; the actor's is {own!r}"
         )

@@ -98,8 +98,10 @@ NAMED: dict[str, Recipe] = {
     "fast_tracking": FAST_TRACKING,
     "validated_tracking": VALIDATED_TRACKING,
 }
-#: The recipe of a run that names none.
-DEFAULT = "fast"
+#: The recipe of a run that names none: the one that meets issue 13's targets over the study's
+#: ten seeds per rod. It costs 20 simulated minutes and the validation trials, about 10 minutes
+#: of wall time on one core, against ``fast``'s 3 simulated minutes (under 2 minutes of wall time).
+DEFAULT = "validated_tracking"
 
 
 def read(path: str | os.PathLike) -> Recipe:

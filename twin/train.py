@@ -2,8 +2,9 @@
 
     python -m twin.train --model long_rod
 
-One run without resets, of T_t = 3 simulated minutes (9,000 steps at 50 Hz) with the default
-recipe (``fast``, twin.recipes; ``--config report``: the report's 30 minutes, 90,000 steps): the
+One run without resets, of T_t = 20 simulated minutes (60,000 steps at 50 Hz) with the default
+recipe (``validated_tracking``, twin.recipes, which keeps the actor that does best in the x_ref
+step trial; ``--config fast``: 3 minutes; ``--config report``: the report's 30): the
 safeguards keep the cart on the rail. If the hard limit |x| > x_max is hit anyway, the twin
 resets and the run counts it. Writes into ``logs/<run>/``: ``config.json``, ``metrics.jsonl``
 (one line per simulated minute), periodic checkpoints (``checkpoints/step-NNNNNNN/``, the replay
@@ -40,7 +41,7 @@ from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin import boxes, demonstration, overrides, recipes, validation
-from twin.actors import actor_or_run_file, check_fits_the_twin
+from twin.actors import actor_or_run_file, check_fits_the_twin, observation_taken_by
 from twin.can import protocol
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
@@ -145,7 +146,8 @@ def build_parser(error: Callable[[str], NoReturn] | None = None) -> argparse.Arg
         f"{recipes.DEFAULT}) or a file: JSON with sections train (TrainConfig fields), agent "
         "(DDPGConfig fields) and control (ControlConfig fields) holding the fields they set, "
         'e.g. {"agent": {"updates_per_step": 4}}; its values are defaults beneath these '
-        "options (eval.tune writes one)",
+        "options, and replace the defaults their help names, which are a run's without a "
+        "recipe's fields (eval.tune writes one)",
     )
     parser.add_argument(
         "--resume",
@@ -393,7 +395,12 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
         start = actor_or_run_file(args.init_from)
         config = dataclasses.replace(config, init_from=str(start))
         prior_checkpoint = checkpoint.read(start, START_KINDS)
-        check_fits_the_twin(start, prior_checkpoint.config.obs_dim, control.observation)
+        obs_dim = prior_checkpoint.config.obs_dim
+        try:
+            check_fits_the_twin(start, obs_dim, control.observation)
+        except InputError as error:
+            own = observation_taken_by(start, obs_dim)
+            raise InputError(f"{error}: fine-tune it with --control observation={own}") from None
         prior = fine_tuning_defaults(prior_checkpoint, args.recipe_agent, control.dt_s)
     agent = DDPGConfig(
         **args.recipe_agent | prior | dict(args.agent),
