@@ -34,9 +34,22 @@ def test_the_bench_prints_the_headroom_of_the_runs_recipe_first(monkeypatch, tmp
     recipe.write_text('{"agent": {"updates_per_step": 4, "kappa": 0.1}}')
     bench.main(["--config", str(recipe), "--agent", "kappa=0.2"])
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0] == (
+    assert lines[:2] == [
+        f"recipe {recipe}: the report observation",
         "learner headroom: 1.65 (330 updates/s available on one core / 200 needed: "
-        "4 per step at 50 Hz)"
-    )
+        "4 per step at 50 Hz)",
+    ]
     assert {(c.updates_per_step, c.kappa) for c in measured} == {(4, 0.2)}
     assert len(measured) == len(bench.SETTINGS) and "  load: 1" in lines
+
+
+def test_the_bench_measures_the_link_with_the_recipes_observation(monkeypatch):
+    """The default recipe's integral observation: nine features, and DspIntegral on the bus."""
+    monkeypatch.setattr(bench, "best_rate", lambda update, n, repeats: 330.0)
+    measured = []
+    monkeypatch.setattr(bench, "measure", lambda *args: measured.append(args[3:]) or {"load": 1})
+    bench.main([])
+    assert {(agent.obs_dim, control.observation) for agent, control in measured} == {
+        (9, "integral")
+    }
+    assert {control.gamma for _, control in measured} == {agent.gamma for agent, _ in measured}

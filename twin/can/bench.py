@@ -75,8 +75,9 @@ def headroom_line(figures: dict, agent_config: DDPGConfig, control: ControlConfi
     )
 
 
-def measure(model: str, seconds: float, config: LinkConfig, agent_config: DDPGConfig) -> dict:
-    control = ControlConfig()
+def measure(
+    model: str, seconds: float, config: LinkConfig, agent_config: DDPGConfig, control: ControlConfig
+) -> dict:
     env = twin.make_env(model, seed=0, config=control, time_limit_s=float("inf"))
     agent = DDPG(agent_config)
     link = Link(env, agent, control, config)
@@ -147,15 +148,18 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     with user_errors_reported(parser):
         twin.models.load(args.model)  # its error before the timings
-        control = ControlConfig()
         recipe = recipes.named_or_read(args.config)
         try:
-            agent_config = DDPGConfig(**recipe["agent"] | dict(args.agent), seed=0)
+            agent_fields = recipe["agent"] | dict(args.agent)
+            gamma = {"gamma": agent_fields["gamma"]} if "gamma" in agent_fields else {}
+            control = ControlConfig(**recipe["control"] | gamma)  # the recipe's, as twin.train
+            agent_config = DDPGConfig(**agent_fields, seed=0, obs_dim=control.obs_dim)
         except ValueError as error:
             parser.error(str(error))
+        print(f"recipe {args.config}: the {control.observation} observation")
         print(headroom_line(headroom(agent_config, control), agent_config, control))
         for name, config in SETTINGS.items():
-            result = measure(args.model, args.seconds, config, agent_config)
+            result = measure(args.model, args.seconds, config, agent_config, control)
             print(f"{name}:")
             for name, value in result.items():
                 print(f"  {name}: {value}")
