@@ -8,9 +8,11 @@ update each) of ``python -m twin.train`` run whole (logging, trials and checkpoi
 and of Stable-Baselines3's DDPG with the same network sizes and batch on the same twin
 (through ``twin.gym_adapter``), and their ratio. Needs the ``bench`` extra.
 
-``python -m eval.bench validation``: the wall time of a ``fast_tracking`` run with a trial every
-simulated minute that keeps its validated actor (``--keep-actor validated``: eight more trials
-at each) against the same run keeping its last one, and the share the validation adds.
+``python -m eval.bench validation``: the wall time of a run of a recipe (``--config``, the
+default recipe by default) with a trial every ``--eval-every`` simulated minutes that keeps its
+validated actor (``--keep-actor validated``: eight more trials at each, on the recipe's
+validation box and trial) against the same run keeping its last one, and the share the
+validation adds.
 
 ``python -m eval.bench recording``: reading a BLF log of an hour of the rig's traffic (50 Hz,
 five step frames a step, a heartbeat every 100 ms) into a ``Recording`` with
@@ -31,6 +33,7 @@ import can
 import numpy as np
 
 import twin
+from twin import recipes
 from twin.can import protocol
 from twin.cli import InputError, positive, user_errors_reported
 
@@ -90,11 +93,14 @@ def bench_train(minutes: float, sb3_steps: int, model: str) -> dict[str, float]:
     return {"ours": ours, "sb3": sb3}
 
 
-def bench_validation(minutes: float, eval_every: float, model: str) -> dict[str, float]:
+def bench_validation(
+    minutes: float, eval_every: float, model: str, config: str = recipes.DEFAULT
+) -> dict[str, float]:
     from twin import train
 
     twin.models.load(model)
-    options = ["--config", "fast_tracking", "--model", model, "--minutes", str(minutes)]
+    recipes.named_or_read(config)  # its error before the timings
+    options = ["--config", config, "--model", model, "--minutes", str(minutes)]
     options += ["--eval-every", str(eval_every), "--no-progress"]
     seconds = {}
     for keep in ("last", "validated"):
@@ -103,7 +109,7 @@ def bench_validation(minutes: float, eval_every: float, model: str) -> dict[str,
             train.main([*options, "--keep-actor", keep, "--out", out])
             seconds[keep] = time.perf_counter() - start
     last, validated = seconds["last"], seconds["validated"]
-    print(f"{minutes:g} simulated min of {model}, a trial every {eval_every:g} min")
+    print(f"{minutes:g} simulated min of {model} ({config}), a trial every {eval_every:g} min")
     print(f"{'--keep-actor':<14}{'seconds':>9}{'vs last':>9}")
     for keep, wall_s in seconds.items():
         print(f"{keep:<14}{wall_s:>9.1f}{wall_s / last:>9.2f}")
@@ -244,6 +250,12 @@ def main(argv: list[str] | None = None) -> None:
         "--eval-every", type=positive(float), default=1.0, help="minutes (default 1)"
     )
     validation.add_argument("--model", default="short_rod", help="model (default short_rod)")
+    validation.add_argument(
+        "--config",
+        default=recipes.DEFAULT,
+        metavar="RECIPE",
+        help=f"the runs' recipe, named or a file (default {recipes.DEFAULT})",
+    )
     recording = sub.add_parser("recording", help="reading an hour's CAN log vs frame by frame")
     _add_minutes(recording, 60.0, "minutes of traffic")
     args = parser.parse_args(argv)
@@ -253,7 +265,7 @@ def main(argv: list[str] | None = None) -> None:
         elif args.what == "train":
             bench_train(args.minutes, args.sb3_steps, args.model)
         elif args.what == "validation":
-            bench_validation(args.minutes, args.eval_every, args.model)
+            bench_validation(args.minutes, args.eval_every, args.model, args.config)
         else:
             bench_recording(args.minutes)
 

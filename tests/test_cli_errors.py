@@ -351,6 +351,11 @@ EVALUATION_CASES = [
         ["validation", "--model", "middle_rod"],
         "validation: error: unknown model 'middle_rod'",
     ),
+    (
+        "eval.bench",
+        ["validation", "--config", "slow"],
+        "validation: error: slow: neither a named recipe",
+    ),
     ("eval.make_recording", ["--out", "{tmp}", "--model", "middle_rod"], "unknown model"),
     (
         "eval.make_recording",

@@ -258,11 +258,11 @@ def test_the_config_refuses_an_unknown_choice_and_no_rigs():
 
 
 def test_the_validation_bench_times_a_run_keeping_each_actor(capsys):
-    seconds = bench.bench_validation(0.05, 0.02, "short_rod")
+    seconds = bench.bench_validation(0.05, 0.02, "short_rod", "fast_tracking")
     assert set(seconds) == {"last", "validated"} and all(s > 0 for s in seconds.values())
     said = capsys.readouterr().out
     assert said.count("actor.safetensors: the actor of minute ") == 1  # the validated run's
-    assert "0.05 simulated min of short_rod, a trial every 0.02 min" in said
+    assert "0.05 simulated min of short_rod (fast_tracking), a trial every 0.02 min" in said
     assert f"validated{seconds['validated']:>14.1f}" in said and "the validation adds " in said
 
 
