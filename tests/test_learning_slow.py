@@ -1,4 +1,5 @@
-"""Slow: a short training run from scratch still learns to swing up and hold (-m slow)."""
+"""Slow: a short training run of the ``fast`` recipe from scratch still learns to swing up and
+hold (-m slow)."""
 
 import json
 
@@ -10,7 +11,8 @@ from twin import train
 @pytest.mark.slow
 def test_a_short_run_learns_to_swing_the_short_rod_up(tmp_path):
     out = tmp_path / "run"
-    args = ["--model", "short_rod", "--seed", "0", "--minutes", "8", "--no-progress"]
+    args = ["--config", "fast", "--model", "short_rod", "--seed", "0", "--minutes", "8"]
+    args += ["--no-progress"]
     train.main([*args, "--out", str(out)])
     lines = [json.loads(text) for text in (out / "metrics.jsonl").read_text().splitlines()]
     final = lines[-1]["eval"]
