@@ -104,6 +104,13 @@ NAMED: dict[str, Recipe] = {
 DEFAULT = "validated_tracking"
 
 
+def control_fields(control: dict, agent: dict) -> dict:
+    """The ControlConfig fields of a run whose control and agent fields (a recipe's, beneath
+    its options') are ``control`` and ``agent``: the reward's γ is the agent's
+    (``CONTROL_SET_BY``)."""
+    return control | ({"gamma": agent["gamma"]} if "gamma" in agent else {})
+
+
 def read(path: str | os.PathLike) -> Recipe:
     """The recipe in ``path``, each section's values as its fields' types (every section
     present, maybe empty); InputError naming what is wrong."""

@@ -318,10 +318,9 @@ def control_config(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     """A new run's ControlConfig: the report's, with the recipe's fields, ``--control``
     overrides and the agent's γ; a field out of range (an unknown reward) is ``parser``'s
     error."""
-    fields = args.recipe_control | dict(args.control)
-    agent_fields = args.recipe_agent | dict(args.agent)
-    if "gamma" in agent_fields:
-        fields["gamma"] = agent_fields["gamma"]
+    fields = recipes.control_fields(
+        args.recipe_control | dict(args.control), args.recipe_agent | dict(args.agent)
+    )
     try:
         return ControlConfig(**fields)
     except ValueError as error:

@@ -151,8 +151,7 @@ def main(argv: list[str] | None = None) -> None:
         recipe = recipes.named_or_read(args.config)
         try:
             agent_fields = recipe["agent"] | dict(args.agent)
-            gamma = {"gamma": agent_fields["gamma"]} if "gamma" in agent_fields else {}
-            control = ControlConfig(**recipe["control"] | gamma)  # the recipe's, as twin.train
+            control = ControlConfig(**recipes.control_fields(recipe["control"], agent_fields))
             agent_config = DDPGConfig(**agent_fields, seed=0, obs_dim=control.obs_dim)
         except ValueError as error:
             parser.error(str(error))
