@@ -94,11 +94,15 @@ def _run_observation(path: Path) -> str | None:
     return None
 
 
-def check_fits_the_twin(path: Path, obs_dim: int, observation: str = "report") -> None:
-    """An actor with ``obs_dim`` inputs takes the twin's ``observation``, or the user erred."""
+def check_fits_the_twin(
+    path: Path, obs_dim: int, observation: str = "report", remedy: str | None = None
+) -> None:
+    """An actor with ``obs_dim`` inputs takes the twin's ``observation``, or the user erred:
+    the error names the actor's own, and ``remedy`` (its ``{}`` that observation) if given."""
     own = observation_taken_by(path, obs_dim, observation)
     if own != observation:
         raise InputError(
             f"{path}: the actor takes {obs_dim} inputs, the {observation!r} observation has "
             f"{OBSERVATIONS[observation]} features; the actor's is {own!r}"
+            + ("" if remedy is None else f": {remedy.format(own)}")
         )

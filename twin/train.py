@@ -41,7 +41,7 @@ from agents import checkpoint
 from agents.config import DDPGConfig
 from agents.ddpg import DDPG
 from twin import boxes, demonstration, overrides, recipes, validation
-from twin.actors import actor_or_run_file, check_fits_the_twin, observation_taken_by
+from twin.actors import actor_or_run_file, check_fits_the_twin
 from twin.can import protocol
 from twin.can.dsp import DSPConfig
 from twin.can.ecd import ECDConfig
@@ -394,12 +394,12 @@ def _configs(args: argparse.Namespace, control: ControlConfig):
         start = actor_or_run_file(args.init_from)
         config = dataclasses.replace(config, init_from=str(start))
         prior_checkpoint = checkpoint.read(start, START_KINDS)
-        obs_dim = prior_checkpoint.config.obs_dim
-        try:
-            check_fits_the_twin(start, obs_dim, control.observation)
-        except InputError as error:
-            own = observation_taken_by(start, obs_dim)
-            raise InputError(f"{error}: fine-tune it with --control observation={own}") from None
+        check_fits_the_twin(
+            start,
+            prior_checkpoint.config.obs_dim,
+            control.observation,
+            remedy="fine-tune it with --control observation={}",
+        )
         prior = fine_tuning_defaults(prior_checkpoint, args.recipe_agent, control.dt_s)
     agent = DDPGConfig(
         **args.recipe_agent | prior | dict(args.agent),
