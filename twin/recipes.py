@@ -99,7 +99,7 @@ NAMED: dict[str, Recipe] = {
     "validated_tracking": VALIDATED_TRACKING,
 }
 #: The recipe of a run that names none: the one that meets issue 13's targets over the study's
-#: ten seeds per rod. It costs 20 simulated minutes and the validation trials, about 10 minutes
+#: ten seeds per rod. It costs 20 simulated minutes and the validation trials, about 12 minutes
 #: of wall time on one core, against ``fast``'s 3 simulated minutes (under 2 minutes of wall time).
 DEFAULT = "validated_tracking"
 
