@@ -181,7 +181,7 @@ def dsp_frames(dsp, ecd_bus, ticks):
 @pytest.fixture
 def virtual_pair():
     """Two nodes on one python-can virtual channel, shut down afterwards."""
-    channel = f"integral-{time.monotonic_ns()}"
+    channel = f"pair-{time.monotonic_ns()}"
     buses = [can.Bus(interface="virtual", channel=channel) for _ in range(2)]
     yield buses
     for bus in buses:
@@ -412,10 +412,9 @@ def test_realtime_paces_to_the_wall_clock():
     assert time.monotonic() - started >= 0.48
 
 
-def test_the_nodes_run_on_plain_python_can_buses_in_two_threads_on_the_wall_clock():
+def test_the_nodes_run_on_plain_python_can_buses_in_two_threads_on_the_wall_clock(virtual_pair):
     """As against the rig: no bus model, no common loop; each node on its own python-can bus."""
-    channel = f"plain-{time.monotonic_ns()}"
-    dsp_bus, ecd_bus = (can.Bus(interface="virtual", channel=channel) for _ in range(2))
+    dsp_bus, ecd_bus = virtual_pair
     env = twin.make_env("short_rod", seed=0, time_limit_s=float("inf"))
     dsp = DSP(dsp_bus, env, SMALL, config=FAST.dsp)
     ecd = ECD(ecd_bus, DDPG(SMALL), config=FAST.ecd)
@@ -438,8 +437,6 @@ def test_the_nodes_run_on_plain_python_can_buses_in_two_threads_on_the_wall_cloc
     stop.set()
     for thread in threads:
         thread.join()
-    dsp_bus.shutdown()
-    ecd_bus.shutdown()
     assert dsp.active_version >= 2 and dsp.mode is Mode.TRAIN
     assert ecd.step > 50 and len(ecd.transfers) >= 1  # the DSP reported a set it got
 
