@@ -36,10 +36,10 @@ def test_a_can_run_writes_the_trainer_outputs_and_the_bus(run_dir):
     names += ("actor.safetensors", "agent.safetensors")
     for name in (*names, "bus.blf", "bus.json"):
         assert (run_dir / name).is_file(), name
-    expected = (*names, "bus.blf", "bus.json", "checkpoints")
+    # The default recipe keeps its validated actor, and the last one beside it.
+    expected = (*names, "actor-last.safetensors", "bus.blf", "bus.json", "checkpoints")
     saved = json.loads((run_dir / "config.json").read_text())
-    if saved["train"]["keep_actor"] == "validated":  # the default recipe's: the last one beside
-        expected += ("actor-last.safetensors",)
+    assert saved["train"]["keep_actor"] == "validated"
     assert sorted(p.name for p in run_dir.iterdir()) == sorted(expected)
     link = saved["link"]
     assert link["ecd"]["training_format"] == "float16" and link["ecd"]["weight_period_s"] == 2.0
